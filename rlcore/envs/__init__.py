@@ -1,0 +1,32 @@
+"""Gymnasium environments: TabularEnv over a TabularMDP, the hallway, chains, grid worlds.
+
+Importing this package registers them under ``rlcore/`` (``gymnasium.make("rlcore/Hallway-v0")``).
+"""
+
+from rlcore.envs.generators import ChainEnv, RandomMDPEnv, chain_mdp, random_mdp
+from rlcore.envs.grid_world import ARROWS, GridWorldEnv, grid_world_mdp, open_grid_layout
+from rlcore.envs.hallway import HallwayEnv, hallway_mdp
+from rlcore.envs.registration import ENVIRONMENTS, register_envs
+from rlcore.envs.tabular import TabularEnv, check_discrete_action
+from rlcore.envs.toy_text import grid_shape, mdp_from_gymnasium
+
+register_envs()
+
+__all__ = [
+    "ARROWS",
+    "ENVIRONMENTS",
+    "ChainEnv",
+    "GridWorldEnv",
+    "HallwayEnv",
+    "RandomMDPEnv",
+    "TabularEnv",
+    "chain_mdp",
+    "check_discrete_action",
+    "grid_shape",
+    "grid_world_mdp",
+    "hallway_mdp",
+    "mdp_from_gymnasium",
+    "open_grid_layout",
+    "random_mdp",
+    "register_envs",
+]

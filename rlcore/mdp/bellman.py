@@ -1,0 +1,171 @@
+"""The Bellman backup as one matrix-vector product, and policy-restricted matrices.
+
+For a solve, T is folded once into the augmented operator ``G = [gamma T | R]`` of shape
+(S * A, S + 1), with terminal states' rows and columns zeroed (a terminal state is worth 0
+and is never bootstrapped from). Then ``Q = G @ [V; 1]`` is the whole backup
+Q(s, a) = R(s, a) + gamma sum_s' T(s, a, s') V(s') of equation 13.2: one pass over T,
+through BLAS for dense MDPs and a CSR product for sparse ones.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from rlcore.mdp.model import TabularMDP
+
+__all__ = [
+    "BellmanOperator",
+    "check_policy",
+    "policy_model",
+    "reachable_forever",
+    "trapped_states",
+]
+
+
+class BellmanOperator:
+    """Q = R + gamma T V for one MDP, with storage reused across sweeps.
+
+    Args:
+        mdp: the MDP.
+        dtype: float64 (default) or float32 (halves the bytes each sweep reads).
+    """
+
+    def __init__(self, mdp: TabularMDP, dtype: Any = np.float64) -> None:
+        dtype = np.dtype(dtype)
+        if dtype not in (np.dtype(np.float64), np.dtype(np.float32)):
+            raise ValueError(f"dtype must be float64 or float32; got {dtype}")
+        num_states, num_actions = mdp.num_states, mdp.num_actions
+        self.num_states, self.num_actions, self.dtype = num_states, num_actions, dtype
+        rewards = mdp.rewards.reshape(-1)
+        keep_rows = np.repeat(~mdp.terminal, num_actions)
+        keep_columns = ~mdp.terminal
+        matrix = mdp.transition_matrix
+        if sp.issparse(matrix):
+            scaled = sp.diags(keep_rows.astype(np.float64)) @ matrix @ sp.diags(
+                keep_columns * mdp.gamma
+            )
+            reward_column = sp.csr_matrix((rewards * keep_rows)[:, None])
+            self.matrix: Any = sp.hstack([scaled, reward_column], format="csr", dtype=dtype)
+            self.matrix.eliminate_zeros()
+        else:
+            augmented = np.empty((num_states * num_actions, num_states + 1), dtype=dtype)
+            np.multiply(matrix, mdp.gamma, out=augmented[:, :num_states], casting="unsafe")
+            augmented[:, num_states] = rewards
+            if mdp.terminal.any():
+                augmented[:, :num_states][:, mdp.terminal] = 0.0
+                augmented[~keep_rows] = 0.0
+            self.matrix = augmented
+        self._extended = np.ones(num_states + 1, dtype=dtype)
+        self._q = np.empty(num_states * num_actions, dtype=dtype)
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes one backup reads from the operator."""
+        if sp.issparse(self.matrix):
+            return int(self.matrix.data.nbytes + self.matrix.indices.nbytes + self.matrix.indptr.nbytes)
+        return int(self.matrix.nbytes)
+
+    def q_values(self, values: np.ndarray) -> np.ndarray:
+        """Return Q of shape (S, A) for V (a view of reused storage: copy to keep it)."""
+        self._extended[: self.num_states] = values
+        if sp.issparse(self.matrix):
+            self._q[:] = self.matrix @ self._extended
+        else:
+            np.dot(self.matrix, self._extended, out=self._q)
+        return self._q.reshape(self.num_states, self.num_actions)
+
+    def backup(self, values: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Write max_a Q(s, a) into ``out`` and return Q (S, A)."""
+        q_values = self.q_values(values)
+        np.max(q_values, axis=1, out=out)
+        return q_values
+
+
+def check_policy(mdp: TabularMDP, policy: Any) -> np.ndarray:
+    """Validate a deterministic (S,) or stochastic (S, A) policy; return it as an array."""
+    array = np.asarray(policy)
+    num_states, num_actions = mdp.num_states, mdp.num_actions
+    if array.shape == (num_states,) and np.issubdtype(array.dtype, np.integer):
+        bad = (array < 0) | (array >= num_actions)
+        if bad.any():
+            state = int(np.argmax(bad))
+            raise ValueError(
+                f"policy[{state}] = {int(array[state])} is not an action in 0..{num_actions - 1}"
+            )
+        return array.astype(np.intp)
+    if array.shape == (num_states, num_actions) and np.issubdtype(array.dtype, np.floating):
+        bad_entry = ~(array >= 0) | ~np.isfinite(array)
+        if bad_entry.any():
+            s, a = np.unravel_index(int(np.argmax(bad_entry)), array.shape)
+            raise ValueError(f"policy[{s}, {a}] = {array[s, a]} is not a probability")
+        sums = array.sum(axis=1)
+        bad = np.abs(sums - 1.0) > 1e-8
+        if bad.any():
+            state = int(np.argmax(bad))
+            raise ValueError(f"policy[{state}, :] sums to {float(sums[state])!r}; it must sum to 1")
+        return array.astype(np.float64)
+    raise ValueError(
+        f"policy must be an int array of shape ({num_states},) or a float array of shape "
+        f"({num_states}, {num_actions}); got dtype {array.dtype} and shape {array.shape}"
+    )
+
+
+def policy_model(mdp: TabularMDP, policy: np.ndarray) -> tuple[Any, np.ndarray]:
+    """Return (P_pi, R_pi) for a checked policy, terminal rows and columns zeroed.
+
+    P_pi has shape (S, S) (ndarray or CSR); R_pi has shape (S,).
+    """
+    num_states, num_actions = mdp.num_states, mdp.num_actions
+    keep = (~mdp.terminal).astype(np.float64)
+    matrix = mdp.transition_matrix
+    if policy.ndim == 1:
+        rows = np.arange(num_states) * num_actions + policy
+        transitions = matrix[rows]
+        rewards = mdp.rewards[np.arange(num_states), policy]
+    else:
+        weights = sp.csr_matrix(
+            (policy.ravel(), np.arange(num_states * num_actions), np.arange(num_states + 1) * num_actions),
+            shape=(num_states, num_states * num_actions),
+        )
+        transitions = weights @ matrix
+        rewards = (policy * mdp.rewards).sum(axis=1)
+    if sp.issparse(transitions):
+        transitions = sp.csr_matrix(sp.diags(keep) @ transitions @ sp.diags(keep))
+    else:
+        transitions = np.asarray(transitions) * keep[:, None] * keep[None, :]
+    return transitions, rewards * keep
+
+
+def reachable_forever(mdp: TabularMDP) -> np.ndarray:
+    """Bool mask of states from which some policy can avoid every terminal state forever.
+
+    The greatest set X of non-terminal states such that every s in X has an action whose
+    successors all lie in X. With gamma = 1, values are finite for every policy only when
+    X is empty.
+    """
+    return trapped_states(mdp.transition_matrix, ~mdp.terminal, mdp.num_actions)
+
+
+def trapped_states(matrix: Any, candidates: np.ndarray, num_actions: int) -> np.ndarray:
+    """The greatest subset X of ``candidates`` closed under some action in each state.
+
+    ``matrix`` has shape (S * A, S) and may be substochastic: a row's missing mass counts as
+    leaving X. Computed in waves backwards from the states outside X: O(nonzeros).
+    """
+    num_states = candidates.shape[0]
+    by_column = sp.csc_matrix(matrix)
+    by_column.eliminate_zeros()
+    row_sums = np.asarray(by_column.sum(axis=1)).ravel()
+    pair_leaves = row_sums < 1.0 - 1e-9
+    inside = candidates.copy()
+    removed = np.flatnonzero(~inside)
+    while True:
+        pair_leaves[by_column[:, removed].tocoo().row] = True
+        now_out = inside & pair_leaves.reshape(num_states, num_actions).all(axis=1)
+        if not now_out.any():
+            return inside
+        inside &= ~now_out
+        removed = np.flatnonzero(now_out)
