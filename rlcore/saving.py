@@ -38,7 +38,9 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
     target = Path(path)
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
-        raise FileNotFoundError(f"cannot save to {str(target)!r}: folder {str(folder)!r} does not exist")
+        raise FileNotFoundError(
+            f"cannot save to {str(target)!r}: folder {str(folder)!r} does not exist"
+        )
     handle, temporary = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
     try:
         with os.fdopen(handle, "wb") as stream:
@@ -78,9 +80,13 @@ def load_file(path: str | os.PathLike[str]) -> tuple[dict[str, np.ndarray], dict
     header_length = int.from_bytes(data[:8], "little")
     header = json.loads(data[8 : 8 + header_length]).get("__metadata__") or {}
     if _METADATA_KEY not in header:
-        raise ValueError(f"{os.fspath(path)!r} is not an rlcore file (no {_METADATA_KEY!r} metadata)")
+        raise ValueError(
+            f"{os.fspath(path)!r} is not an rlcore file (no {_METADATA_KEY!r} metadata)"
+        )
     metadata = json.loads(header[_METADATA_KEY])
     version = metadata.pop("format_version", None)
     if version != FORMAT_VERSION:
-        raise ValueError(f"{os.fspath(path)!r} has format version {version!r}; expected {FORMAT_VERSION}")
+        raise ValueError(
+            f"{os.fspath(path)!r} has format version {version!r}; expected {FORMAT_VERSION}"
+        )
     return arrays, metadata

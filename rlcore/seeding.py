@@ -93,7 +93,7 @@ def generator_from_state(state: dict[str, Any]) -> np.random.Generator:
     if name != "PCG64":
         raise ValueError(f"only PCG64 generator states can be restored; got {name!r}")
     bit_generator = np.random.PCG64()
-    bit_generator.state = state
+    bit_generator.state = state  # type: ignore[assignment]
     return np.random.Generator(bit_generator)
 
 

@@ -8,7 +8,7 @@ from rlcore.envs.grid_world import ARROWS, GridWorldEnv, grid_world_mdp, open_gr
 from rlcore.envs.hallway import HallwayEnv, hallway_mdp
 from rlcore.envs.registration import ENVIRONMENTS, register_envs
 from rlcore.envs.tabular import TabularEnv, check_discrete_action
-from rlcore.envs.toy_text import grid_shape, mdp_from_gymnasium
+from rlcore.envs.toy_text import action_arrows, grid_shape, mdp_from_gymnasium
 
 register_envs()
 
@@ -20,6 +20,7 @@ __all__ = [
     "HallwayEnv",
     "RandomMDPEnv",
     "TabularEnv",
+    "action_arrows",
     "chain_mdp",
     "check_discrete_action",
     "grid_shape",

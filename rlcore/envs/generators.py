@@ -24,7 +24,11 @@ def chain_mdp(
     >>> [round(float(v), 6) for v in value_iteration(chain_mdp(4, gamma=0.5)).values]
     [0.25, 0.5, 1.0, 0.0]
     """
-    if isinstance(num_states, bool) or not isinstance(num_states, (int, np.integer)) or num_states < 2:
+    if (
+        isinstance(num_states, bool)
+        or not isinstance(num_states, (int, np.integer))
+        or num_states < 2
+    ):
         raise ValueError(f"num_states must be an integer >= 2; got {num_states!r}")
     if not 0.0 <= slip < 1.0:
         raise ValueError(f"slip must be in [0, 1); got {slip!r}")

@@ -87,7 +87,11 @@ def grid_world_mdp(
     triplets_row, triplets_col, triplets_p = [], [], []
     for action in range(4):
         side_a, side_b = _PERPENDICULAR[action]
-        for direction, probability in ((action, 1.0 - slip), (side_a, slip / 2), (side_b, slip / 2)):
+        for direction, probability in (
+            (action, 1.0 - slip),
+            (side_a, slip / 2),
+            (side_b, slip / 2),
+        ):
             if probability == 0.0:
                 continue
             target_rows = np.clip(rows + _MOVES[direction][0], 0, height - 1)

@@ -15,7 +15,7 @@ from rlcore.mdp import TabularMDP
 __all__ = ["TabularEnv", "check_discrete_action"]
 
 
-def check_discrete_action(action: Any, space: spaces.Discrete) -> int:
+def check_discrete_action(action: Any, space: Any) -> int:
     """Return ``action`` as an int, or raise naming the action space and the bad value.
 
     Accepted: a Python or NumPy integer (or a 0-d integer array) inside the space; refused:
@@ -31,7 +31,7 @@ def check_discrete_action(action: Any, space: spaces.Discrete) -> int:
     return int(value)
 
 
-class TabularEnv(gym.Env[int, int]):
+class TabularEnv(gym.Env):
     """A Gymnasium environment over a TabularMDP.
 
     ## Description
@@ -82,7 +82,9 @@ class TabularEnv(gym.Env[int, int]):
             or not isinstance(max_episode_steps, (int, np.integer))
             or max_episode_steps < 1
         ):
-            raise ValueError(f"max_episode_steps must be a positive integer; got {max_episode_steps!r}")
+            raise ValueError(
+                f"max_episode_steps must be a positive integer; got {max_episode_steps!r}"
+            )
         if render_mode not in (None, "ansi"):
             raise ValueError(f"render_mode must be None or 'ansi'; got {render_mode!r}")
         self.mdp = mdp
@@ -152,7 +154,7 @@ class TabularEnv(gym.Env[int, int]):
         self._state, self._done = next_state, terminated or truncated
         return next_state, reward, terminated, truncated, {}
 
-    def render(self) -> str | None:  # type: ignore[override]
+    def render(self) -> str | None:
         """Return the current state as text in ``"ansi"`` mode."""
         if self.render_mode != "ansi":
             return None

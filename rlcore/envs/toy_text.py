@@ -9,7 +9,7 @@ import numpy as np
 
 from rlcore.mdp import TabularMDP
 
-__all__ = ["grid_shape", "mdp_from_gymnasium"]
+__all__ = ["action_arrows", "grid_shape", "mdp_from_gymnasium"]
 
 
 def _table(env: gym.Env[Any, Any]) -> Any:
@@ -17,8 +17,10 @@ def _table(env: gym.Env[Any, Any]) -> Any:
     table = getattr(unwrapped, "P", None)
     observation_space = unwrapped.observation_space
     action_space = unwrapped.action_space
-    if not isinstance(table, dict) or not isinstance(observation_space, gym.spaces.Discrete) or (
-        not isinstance(action_space, gym.spaces.Discrete)
+    if (
+        not isinstance(table, dict)
+        or not isinstance(observation_space, gym.spaces.Discrete)
+        or (not isinstance(action_space, gym.spaces.Discrete))
     ):
         raise ValueError(
             f"{type(unwrapped).__name__} has no model: mdp_from_gymnasium needs Discrete "
@@ -56,8 +58,13 @@ def mdp_from_gymnasium(env: gym.Env[Any, Any], *, gamma: float = 0.99) -> Tabula
                 else:
                     entered_continuing[next_state] = True
     terminal = entered_terminated
-    # Transitions out of terminal states never happen in an episode; ignore their flags.
-    mixed = terminal & entered_continuing & _entered_from_live(table, terminal)
+    initial = getattr(env.unwrapped, "initial_state_distrib", None)
+    if initial is not None:
+        initial = np.asarray(initial, dtype=np.float64)
+        initial = initial / initial.sum()
+    # Only transitions an episode can make matter: from states reachable from the start
+    # without passing through a terminal state.
+    mixed = terminal & _entered_continuing(transitions, table, terminal, initial)
     if mixed.any():
         raise ValueError(
             f"state {int(np.argmax(mixed))} is entered both with and without terminated=True, "
@@ -65,20 +72,24 @@ def mdp_from_gymnasium(env: gym.Env[Any, Any], *, gamma: float = 0.99) -> Tabula
         )
     with np.errstate(invalid="ignore", divide="ignore"):
         transition_rewards = np.where(transitions > 0, weighted_rewards / transitions, 0.0)
-    initial = getattr(env.unwrapped, "initial_state_distrib", None)
-    if initial is not None:
-        initial = np.asarray(initial, dtype=np.float64)
-        initial = initial / initial.sum()
     return TabularMDP(transitions, transition_rewards, gamma, terminal=terminal, initial=initial)
 
 
-def _entered_from_live(table: Any, terminal: np.ndarray) -> np.ndarray:
-    """States entered with terminated=False from a non-terminal state."""
-    entered = np.zeros(terminal.shape[0], dtype=bool)
-    for state, actions in table.items():
-        if terminal[state]:
-            continue
-        for outcomes in actions.values():
+def _entered_continuing(
+    transitions: np.ndarray, table: Any, terminal: np.ndarray, initial: np.ndarray | None
+) -> np.ndarray:
+    """States entered with terminated=False from a live state reachable from the start."""
+    num_states = terminal.shape[0]
+    reachable = np.zeros(num_states, dtype=bool)
+    frontier = np.flatnonzero(initial > 0) if initial is not None else np.arange(num_states)
+    successors = transitions.sum(axis=1) > 0
+    while frontier.size:
+        reachable[frontier] = True
+        live = frontier[~terminal[frontier]]
+        frontier = np.flatnonzero(successors[live].any(axis=0) & ~reachable)
+    entered = np.zeros(num_states, dtype=bool)
+    for state in np.flatnonzero(reachable & ~terminal):
+        for outcomes in table[int(state)].values():
             for probability, next_state, _, terminated in outcomes:
                 if probability > 0 and not terminated:
                     entered[next_state] = True
@@ -96,3 +107,16 @@ def grid_shape(env: gym.Env[Any, Any]) -> tuple[int, int] | None:
     if shape is None or len(shape) != 2:
         return None
     return int(shape[0]), int(shape[1])
+
+
+#: Arrows per action for grid-shaped envs whose actions are moves, by unwrapped class name.
+_ARROWS_BY_CLASS = {
+    "FrozenLakeEnv": ("<", "v", ">", "^"),
+    "CliffWalkingEnv": ("^", ">", "v", "<"),
+    "GridWorldEnv": ("<", "v", ">", "^"),
+}
+
+
+def action_arrows(env: gym.Env[Any, Any]) -> tuple[str, ...] | None:
+    """One arrow per action for grid envs whose actions are moves (else None)."""
+    return _ARROWS_BY_CLASS.get(type(env.unwrapped).__name__)

@@ -20,6 +20,7 @@ class ExactReference:
     Args:
         mdp: the true MDP.
         tol: value-iteration tolerance of the reference solution.
+
     """
 
     def __init__(self, mdp: TabularMDP, *, tol: float = 1e-10) -> None:
@@ -36,7 +37,7 @@ class ExactReference:
         return self.optimal_start_value - self.policy_value(policy)
 
     def value_error(self, q_values: Any) -> float:
-        """max over non-terminal s and all a of |Q(s, a) - Q*(s, a)|."""
+        """Max over non-terminal s and all a of |Q(s, a) - Q*(s, a)|."""
         array = np.asarray(q_values, dtype=np.float64)
         expected = self.solution.q_values.shape
         if array.shape != expected:

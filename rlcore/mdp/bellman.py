@@ -1,10 +1,8 @@
 """The Bellman backup as one matrix-vector product, and policy-restricted matrices.
 
-For a solve, T is folded once into the augmented operator ``G = [gamma T | R]`` of shape
-(S * A, S + 1), with terminal states' rows and columns zeroed (a terminal state is worth 0
-and is never bootstrapped from). Then ``Q = G @ [V; 1]`` is the whole backup
-Q(s, a) = R(s, a) + gamma sum_s' T(s, a, s') V(s') of equation 13.2: one pass over T,
-through BLAS for dense MDPs and a CSR product for sparse ones.
+With T viewed as one (S * A, S) matrix (row s * A + a), the backup
+Q(s, a) = R(s, a) + gamma sum_s' T(s, a, s') V(s') of equation 13.2 is one matrix-vector
+product: one pass over T, through BLAS for dense MDPs and a CSR product for sparse ones.
 """
 
 from __future__ import annotations
@@ -28,59 +26,52 @@ __all__ = [
 class BellmanOperator:
     """Q = R + gamma T V for one MDP, with storage reused across sweeps.
 
+    Dense T is used as it is (no copy) through BLAS; sparse T as CSR. Terminal states are
+    worth 0: :meth:`backup` writes 0 there, so they never feed a bootstrap.
+
     Args:
         mdp: the MDP.
-        dtype: float64 (default) or float32 (halves the bytes each sweep reads).
+        dtype: float64 (default) or float32 (a float32 copy of T: half the bytes per sweep).
+
     """
 
     def __init__(self, mdp: TabularMDP, dtype: Any = np.float64) -> None:
         dtype = np.dtype(dtype)
         if dtype not in (np.dtype(np.float64), np.dtype(np.float32)):
             raise ValueError(f"dtype must be float64 or float32; got {dtype}")
-        num_states, num_actions = mdp.num_states, mdp.num_actions
-        self.num_states, self.num_actions, self.dtype = num_states, num_actions, dtype
-        rewards = mdp.rewards.reshape(-1)
-        keep_rows = np.repeat(~mdp.terminal, num_actions)
-        keep_columns = ~mdp.terminal
+        self.num_states, self.num_actions, self.dtype = mdp.num_states, mdp.num_actions, dtype
+        self.gamma = dtype.type(mdp.gamma)
         matrix = mdp.transition_matrix
-        if sp.issparse(matrix):
-            scaled = sp.diags(keep_rows.astype(np.float64)) @ matrix @ sp.diags(
-                keep_columns * mdp.gamma
-            )
-            reward_column = sp.csr_matrix((rewards * keep_rows)[:, None])
-            self.matrix: Any = sp.hstack([scaled, reward_column], format="csr", dtype=dtype)
-            self.matrix.eliminate_zeros()
-        else:
-            augmented = np.empty((num_states * num_actions, num_states + 1), dtype=dtype)
-            np.multiply(matrix, mdp.gamma, out=augmented[:, :num_states], casting="unsafe")
-            augmented[:, num_states] = rewards
-            if mdp.terminal.any():
-                augmented[:, :num_states][:, mdp.terminal] = 0.0
-                augmented[~keep_rows] = 0.0
-            self.matrix = augmented
-        self._extended = np.ones(num_states + 1, dtype=dtype)
-        self._q = np.empty(num_states * num_actions, dtype=dtype)
+        self.matrix: Any = matrix.astype(dtype, copy=False)
+        self.sparse = sp.issparse(matrix)
+        self.rewards = mdp.rewards.reshape(-1).astype(dtype)
+        self.terminal = np.flatnonzero(mdp.terminal)
+        self._q = np.empty(self.num_states * self.num_actions, dtype=dtype)
 
     @property
     def nbytes(self) -> int:
-        """Bytes one backup reads from the operator."""
-        if sp.issparse(self.matrix):
-            return int(self.matrix.data.nbytes + self.matrix.indices.nbytes + self.matrix.indptr.nbytes)
+        """Bytes one backup reads from T."""
+        if self.sparse:
+            matrix = self.matrix
+            return int(matrix.data.nbytes + matrix.indices.nbytes + matrix.indptr.nbytes)
         return int(self.matrix.nbytes)
 
     def q_values(self, values: np.ndarray) -> np.ndarray:
-        """Return Q of shape (S, A) for V (a view of reused storage: copy to keep it)."""
-        self._extended[: self.num_states] = values
-        if sp.issparse(self.matrix):
-            self._q[:] = self.matrix @ self._extended
+        """Q of shape (S, A) for V, which must be 0 on terminal states (reused storage)."""
+        if self.sparse:
+            self._q[:] = self.matrix @ values
         else:
-            np.dot(self.matrix, self._extended, out=self._q)
+            np.dot(self.matrix, values, out=self._q)
+        self._q *= self.gamma
+        self._q += self.rewards
         return self._q.reshape(self.num_states, self.num_actions)
 
     def backup(self, values: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """Write max_a Q(s, a) into ``out`` and return Q (S, A)."""
+        """Write max_a Q(s, a) into ``out`` (0 on terminal states) and return Q (S, A)."""
         q_values = self.q_values(values)
         np.max(q_values, axis=1, out=out)
+        if self.terminal.size:
+            out[self.terminal] = 0.0
         return q_values
 
 
@@ -127,7 +118,11 @@ def policy_model(mdp: TabularMDP, policy: np.ndarray) -> tuple[Any, np.ndarray]:
         rewards = mdp.rewards[np.arange(num_states), policy]
     else:
         weights = sp.csr_matrix(
-            (policy.ravel(), np.arange(num_states * num_actions), np.arange(num_states + 1) * num_actions),
+            (
+                policy.ravel(),
+                np.arange(num_states * num_actions),
+                np.arange(num_states + 1) * num_actions,
+            ),
             shape=(num_states, num_states * num_actions),
         )
         transitions = weights @ matrix

@@ -35,14 +35,18 @@ def _first_index(mask: np.ndarray) -> tuple[int, ...]:
 
 def _dense_transitions(transitions: Any) -> np.ndarray:
     array = np.asarray(transitions)
-    if array.dtype == object or not (
-        np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)
-    ) or array.dtype == np.bool_:
+    if (
+        array.dtype == object
+        or not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer))
+        or array.dtype == np.bool_
+    ):
         raise ValueError(f"transitions must be a numeric array; got dtype {array.dtype}")
     if array.ndim != 3 or array.shape[0] != array.shape[2] or 0 in array.shape:
         raise ValueError(
             f"transitions must have shape (S, A, S) with S, A >= 1; got shape {array.shape}"
         )
+    if array.dtype == np.float64 and array.flags.c_contiguous:
+        return array.view()  # a read-only view below; the caller's array stays writeable
     return np.ascontiguousarray(array, dtype=np.float64)
 
 
@@ -72,7 +76,7 @@ def _validate_row_sums(row_sums: np.ndarray, num_actions: int) -> None:
 def _stack_actions(transitions: Sequence[Any]) -> sp.csr_matrix:
     """Stack one (S, S) sparse matrix per action into CSR rows ordered s * A + a."""
     num_actions = len(transitions)
-    blocks = []
+    blocks: list[sp.csr_matrix] = []
     for action, block in enumerate(transitions):
         if not sp.issparse(block):
             raise ValueError(
@@ -110,7 +114,10 @@ def _sparse_from_argument(transitions: Any, rewards: Any) -> tuple[sp.csr_matrix
     if sp.issparse(transitions):
         num_states = transitions.shape[1]
         reward_shape = np.shape(rewards)
-        if len(reward_shape) != 2 or transitions.shape != (num_states * reward_shape[1], num_states):
+        if len(reward_shape) != 2 or transitions.shape != (
+            num_states * reward_shape[1],
+            num_states,
+        ):
             raise ValueError(
                 f"a single sparse transitions matrix must have shape (S * A, S) with rows "
                 f"s * A + a, A taken from rewards (S, A); got {transitions.shape} and rewards "
@@ -144,7 +151,9 @@ class TabularMDP:
         initial: start distribution (S,), or one start state. Default: state 0.
         state_names, action_names: optional labels (S,) and (A,).
 
-    Invalid input raises ValueError naming the offending index and value.
+    Invalid input raises ValueError naming the offending index and value. A float64
+    C-contiguous ``transitions`` array is not copied (the MDP keeps a read-only view of
+    it), so that large MDPs cost no extra memory: do not modify it afterwards.
 
     >>> mdp = TabularMDP([[[0.5, 0.5]], [[0.0, 1.0]]], [[1.0], [0.0]], gamma=0.9)
     >>> mdp.num_states, mdp.num_actions
@@ -153,6 +162,7 @@ class TabularMDP:
     Traceback (most recent call last):
     ...
     ValueError: transitions[0, 0, :] sums to 0.9; each row T(s, a, .) must sum to 1 (within 1e-08)
+
     """
 
     def __init__(
@@ -189,8 +199,10 @@ class TabularMDP:
     # -- validation -------------------------------------------------------------------
     def _check_rewards(self, rewards: Any) -> tuple[np.ndarray, np.ndarray | None]:
         array = np.asarray(rewards)
-        if array.dtype == object or array.dtype == np.bool_ or not np.issubdtype(
-            array.dtype, np.number
+        if (
+            array.dtype == object
+            or array.dtype == np.bool_
+            or not np.issubdtype(array.dtype, np.number)
         ):
             raise ValueError(f"rewards must be a numeric array; got dtype {array.dtype}")
         array = np.array(array, dtype=np.float64)
@@ -202,7 +214,9 @@ class TabularMDP:
             )
         if not np.all(np.isfinite(array)):
             index = _first_index(~np.isfinite(array))
-            raise ValueError(f"rewards[{', '.join(map(str, index))}] = {array[index]} is not finite")
+            raise ValueError(
+                f"rewards[{', '.join(map(str, index))}] = {array[index]} is not finite"
+            )
         if array.ndim == 2:
             return _frozen(array), None
         if self._dense is None:
@@ -225,9 +239,7 @@ class TabularMDP:
         if mask.dtype != np.bool_:
             raise ValueError(f"terminal must be a bool mask of shape (S,); got dtype {mask.dtype}")
         if mask.shape != (self._num_states,):
-            raise ValueError(
-                f"terminal has shape {mask.shape}; expected ({self._num_states},)"
-            )
+            raise ValueError(f"terminal has shape {mask.shape}; expected ({self._num_states},)")
         return mask.copy()
 
     def _check_initial(self, initial: Any) -> np.ndarray:

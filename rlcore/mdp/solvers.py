@@ -156,6 +156,7 @@ def value_iteration(
         initial_values: V_0 (S,), e.g. a previous solution, to warm-start; default 0.
         dtype: float64, or float32 to halve the bytes each sweep reads (values then carry
             float32 rounding, about 1e-7 relative).
+
     """
     tol = _check_tol(tol)
     max_iterations = _check_positive_int(max_iterations, "max_iterations")
@@ -165,7 +166,9 @@ def value_iteration(
     operator = BellmanOperator(mdp, dtype)
     values = np.zeros(mdp.num_states, dtype=operator.dtype)
     if initial_values is not None:
-        values[:] = np.where(mdp.terminal, 0.0, _check_values(mdp, initial_values, "initial_values"))
+        values[:] = np.where(
+            mdp.terminal, 0.0, _check_values(mdp, initial_values, "initial_values")
+        )
     if mdp.gamma == 1.0:
         return _value_iteration_undiscounted(mdp, operator, values, tol, max_iterations)
     return _value_iteration_discounted(operator, mdp, values, tol, max_iterations, stopping)
@@ -182,29 +185,24 @@ def _value_iteration_discounted(
     factor = mdp.gamma / (1.0 - mdp.gamma)
     updated = np.empty_like(values)
     difference = np.empty_like(values)
-    q_values = operator.q_values(values)
     for iteration in range(1, max_iterations + 1):
         q_values = operator.backup(values, updated)
         np.subtract(updated, values, out=difference)
         low, high = float(difference.min()), float(difference.max())
-        if stopping == "span":
-            done, shift = factor * (high - low) < tol, factor * (low + high) / 2.0
-        else:
-            done, shift = 2.0 * factor * max(high, -low) < tol, 0.0
         values, updated = updated, values
-        if done:
-            break
-    else:
-        iteration, shift = max_iterations, 0.0
-        done = False
-    return _solution(mdp, q_values, shift, iteration, done)
+        if stopping == "span" and factor * (high - low) < tol:
+            return _solution(mdp, q_values, factor * (low + high) / 2.0, iteration, True)
+        if stopping == "sup" and 2.0 * factor * max(high, -low) < tol:
+            return _solution(mdp, q_values, 0.0, iteration, True)
+    return _solution(mdp, q_values, 0.0, max_iterations, False)
 
 
 def _solution(
     mdp: TabularMDP, q_values: np.ndarray, shift: float, iterations: int, converged: bool
 ) -> Solution:
-    policy = np.argmax(q_values, axis=1)
     q_final = np.array(q_values, dtype=np.float64)
+    q_final[mdp.terminal] = 0.0
+    policy = np.argmax(q_final, axis=1)
     q_final[~mdp.terminal] += shift
     values = q_final.max(axis=1)
     for array in (values, q_final, policy):

@@ -19,7 +19,7 @@ __all__ = ["EpsilonGreedy", "Exploration", "Greedy", "Softmax", "greedy_action"]
 
 
 def greedy_action(q_row: np.ndarray, rng: np.random.Generator | None = None) -> int:
-    """arg max_a Q(s, a): ties at random with ``rng``, toward the lowest action without."""
+    """Arg max_a Q(s, a): ties at random with ``rng``, toward the lowest action without."""
     best = int(np.argmax(q_row))
     if rng is None:
         return best
@@ -94,7 +94,12 @@ class Softmax:
     def select(self, q_row: np.ndarray, step: int, rng: np.random.Generator) -> int:
         """Choose an action."""
         cumulative = np.cumsum(self.probabilities(q_row, step))
-        return int(min(np.searchsorted(cumulative, rng.random() * cumulative[-1], "right"), q_row.shape[0] - 1))
+        return int(
+            min(
+                np.searchsorted(cumulative, rng.random() * cumulative[-1], "right"),
+                q_row.shape[0] - 1,
+            )
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able description."""

@@ -68,7 +68,11 @@ class Linear:
     def __post_init__(self) -> None:
         _number(self.start, "start")
         _number(self.end, "end")
-        if isinstance(self.duration, bool) or not isinstance(self.duration, int) or self.duration < 1:
+        if (
+            isinstance(self.duration, bool)
+            or not isinstance(self.duration, int)
+            or self.duration < 1
+        ):
             raise ValueError(f"duration must be a positive integer; got {self.duration!r}")
 
     def __call__(self, step: int, visits: int = 1) -> float:
@@ -133,7 +137,7 @@ class VisitCount:
 Schedule = Constant | Linear | Exponential | VisitCount
 
 #: Name -> schedule class: the one table used by saving, the CLI and experiment files.
-SCHEDULES: dict[str, type] = {
+SCHEDULES: dict[str, Any] = {
     "constant": Constant,
     "linear": Linear,
     "exponential": Exponential,
@@ -167,11 +171,15 @@ def schedule_from_dict(description: dict[str, Any]) -> Schedule:
     kind = fields.pop("kind", None)
     if kind not in SCHEDULES:
         raise ValueError(f"unknown schedule {kind!r}; known: {', '.join(SCHEDULES)}")
-    return SCHEDULES[kind](**fields)  # type: ignore[no-any-return]
+    return SCHEDULES[kind](**fields)
 
 
 def parse_schedule(text: str) -> Schedule:
-    """Parse ``"0.1"``, ``"linear:1.0,0.05,10000"``, ``"exponential:1,0.999,0.01"``, ``"visit_count:0.8"``."""
+    """Parse a schedule from text.
+
+    Forms: ``"0.1"`` (constant), ``"linear:1.0,0.05,10000"`` (start, end, duration),
+    ``"exponential:1,0.999,0.01"`` (start, rate, minimum), ``"visit_count:0.8"`` (power).
+    """
     kind, _, arguments = text.strip().partition(":")
     try:
         if not arguments:
@@ -184,6 +192,6 @@ def parse_schedule(text: str) -> Schedule:
     if kind == "linear" and len(numbers) == 3:
         return Linear(numbers[0], numbers[1], int(numbers[2]))
     try:
-        return SCHEDULES[kind](*numbers)  # type: ignore[no-any-return]
+        return SCHEDULES[kind](*numbers)
     except TypeError:
         raise ValueError(f"wrong number of arguments for {kind!r} in {text!r}") from None

@@ -1,0 +1,5 @@
+"""``python -m rlcore``: the command line."""
+
+from rlcore.cli import main
+
+main()

@@ -1,0 +1,101 @@
+"""Building environments and their models from command-line ids."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import click
+import gymnasium as gym
+import numpy as np
+
+import rlcore.envs  # noqa: F401  (registers the rlcore/ ids)
+from rlcore.envs import TabularEnv, action_arrows, grid_shape, mdp_from_gymnasium
+from rlcore.mdp import TabularMDP
+
+__all__ = ["env_model", "format_policy", "make_env", "parse_env_kwargs"]
+
+
+def parse_env_kwargs(pairs: tuple[str, ...]) -> dict[str, Any]:
+    """Parse ``key=value`` pairs; values are read as JSON-like numbers/bools, else strings."""
+    kwargs: dict[str, Any] = {}
+    for pair in pairs:
+        key, separator, text = pair.partition("=")
+        if not separator or not key:
+            raise click.BadParameter(f"expected KEY=VALUE; got {pair!r}", param_hint="--env-kwarg")
+        lowered = text.lower()
+        value: Any
+        if lowered in ("true", "false"):
+            value = lowered == "true"
+        else:
+            try:
+                value = int(text)
+            except ValueError:
+                try:
+                    value = float(text)
+                except ValueError:
+                    value = text
+        kwargs[key] = value
+    return kwargs
+
+
+def make_env(env_id: str, kwargs: dict[str, Any] | None = None) -> gym.Env[Any, Any]:
+    """``gymnasium.make`` with a click error naming the id when it is unknown."""
+    try:
+        return gym.make(env_id, **(kwargs or {}))
+    except gym.error.Error as error:
+        raise click.BadParameter(f"{env_id!r}: {error}", param_hint="ENV_ID") from None
+    except TypeError as error:
+        raise click.BadParameter(f"{env_id!r} rejected its keyword arguments: {error}") from None
+
+
+def env_model(env: gym.Env[Any, Any], gamma: float | None) -> TabularMDP:
+    """The exact model of a tabular env: ``env.mdp`` for rlcore envs, else from ``unwrapped.P``.
+
+    ``gamma=None`` keeps an rlcore env's own discount, and uses 0.99 for Gymnasium's envs.
+    """
+    unwrapped = env.unwrapped
+    if isinstance(unwrapped, TabularEnv):
+        return unwrapped.mdp if gamma is None else unwrapped.mdp.with_gamma(gamma)
+    try:
+        return mdp_from_gymnasium(env, gamma=0.99 if gamma is None else gamma)
+    except ValueError as error:
+        raise click.UsageError(str(error)) from None
+
+
+def _cell_labels(env: gym.Env[Any, Any], mdp: TabularMDP) -> list[str] | None:
+    unwrapped = env.unwrapped
+    desc = getattr(unwrapped, "desc", None)
+    if desc is not None:
+        return [cell.decode() if isinstance(cell, bytes) else str(cell) for cell in np.ravel(desc)]
+    layout = getattr(unwrapped, "layout", None)
+    if layout is not None:
+        return [cell for row in layout for cell in row]
+    return None
+
+
+def format_policy(env: gym.Env[Any, Any], mdp: TabularMDP, policy: np.ndarray) -> str:
+    """The policy as arrows on the grid for grid-shaped envs, else one line per state.
+
+    Terminal cells show their map letter (or ``*``); other cells show the action's arrow.
+    """
+    shape, arrows = grid_shape(env), action_arrows(env)
+    if shape is not None and arrows is not None and shape[0] * shape[1] == mdp.num_states:
+        labels = _cell_labels(env, mdp)
+        cells = []
+        for state in range(mdp.num_states):
+            if mdp.terminal[state]:
+                cells.append(labels[state] if labels else "*")
+            else:
+                cells.append(arrows[int(policy[state])])
+        width = shape[1]
+        return "\n".join(" ".join(cells[row : row + width]) for row in range(0, len(cells), width))
+    names = mdp.action_names
+    states = mdp.state_names
+    lines = []
+    for state in range(mdp.num_states):
+        if mdp.terminal[state]:
+            continue
+        label = states[state] if states else str(state)
+        action = int(policy[state])
+        lines.append(f"{label}: {names[action] if names else action}")
+    return "\n".join(lines)

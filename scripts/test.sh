@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# Run the test suite in the project's own virtual environment (created on first use).
+# Extra arguments go to pytest, e.g. `bash scripts/test.sh -m slow` for the large-budget tests.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/venv.sh "dev,deep"
+exec .venv/bin/python -m pytest "$@"
