@@ -17,6 +17,7 @@ from rlcore.mdp.model import TabularMDP
 __all__ = [
     "BellmanOperator",
     "check_policy",
+    "max_over_actions",
     "policy_model",
     "reachable_forever",
     "trapped_states",
@@ -69,10 +70,29 @@ class BellmanOperator:
     def backup(self, values: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Write max_a Q(s, a) into ``out`` (0 on terminal states) and return Q (S, A)."""
         q_values = self.q_values(values)
-        np.max(q_values, axis=1, out=out)
+        max_over_actions(q_values, out)
         if self.terminal.size:
             out[self.terminal] = 0.0
         return q_values
+
+
+def max_over_actions(q_values: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """max_a Q(s, a) into ``out``.
+
+    NumPy's reduction along a short last axis is slow (about 50 ns per state for A = 4,
+    measured in bench/bench_value_iteration.py's set-up); a chain of elementwise maxima
+    over the A columns is about 15x faster when A is small.
+    """
+    num_actions = q_values.shape[1]
+    if num_actions == 1:
+        out[:] = q_values[:, 0]
+    elif num_actions <= 16:
+        np.maximum(q_values[:, 0], q_values[:, 1], out=out)
+        for action in range(2, num_actions):
+            np.maximum(out, q_values[:, action], out=out)
+    else:
+        np.max(q_values, axis=1, out=out)
+    return out
 
 
 def check_policy(mdp: TabularMDP, policy: Any) -> np.ndarray:
