@@ -23,13 +23,13 @@ import scipy.sparse as sp
 from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import best_time, print_table, timed  # noqa: E402
+import mdptoolbox.example
+import mdptoolbox.mdp
+from common import best_time, print_table, timed
 
-import mdptoolbox.example  # noqa: E402
-import mdptoolbox.mdp  # noqa: E402
-from rlcore.envs import grid_world_mdp, open_grid_layout  # noqa: E402
-from rlcore.mdp import TabularMDP, policy_evaluation, value_iteration  # noqa: E402
-from rlcore.mdp.bellman import BellmanOperator  # noqa: E402
+from rlcore.envs import grid_world_mdp, open_grid_layout
+from rlcore.mdp import TabularMDP, policy_evaluation, value_iteration
+from rlcore.mdp.bellman import BellmanOperator
 
 GAMMA, EPSILON = 0.99, 0.01
 
@@ -101,26 +101,52 @@ def run_case(name: str, build_rlcore, build_pymdp, bound_bandwidth: float, rows:
     sweep, nbytes = sweep_options[threads]
     bound = nbytes / bound_bandwidth
     single, _ = rlcore_sweep(mdp, np.float32) if not mdp.is_sparse else (float("nan"), 0)
-    row = [name, "rlcore", sweep * 1e3, bound * 1e3, sweep / bound, build * 1e3,
-           solution.iterations, (build + solve) * 1e3, threads, single / sweep]
+    row = [
+        name,
+        "rlcore",
+        sweep * 1e3,
+        bound * 1e3,
+        sweep / bound,
+        build * 1e3,
+        solution.iterations,
+        (build + solve) * 1e3,
+        threads,
+        single / sweep,
+    ]
     if build_pymdp is None:
         rows.append([*row, "", check_policies(mdp, solution.policy)])
         return
     solver, peer_build = best_of(build_pymdp, large)
     _, peer_solve = timed(solver.run)
     if not large:
+
         def fresh_run():
             fresh = build_pymdp()
             start = time.perf_counter()
             fresh.run()
             return time.perf_counter() - start
+
         peer_solve = min(peer_solve, *(fresh_run() for _ in range(4)))
     peer_sweep = pymdp_sweep(solver)
     peer_total = peer_build + peer_solve
     verdict = check_policies(mdp, solution.policy, np.asarray(solver.policy))
     rows.append([*row, (build + solve) / peer_total, verdict])
-    rows.append([name, "pymdptoolbox", peer_sweep * 1e3, bound * 1e3, peer_sweep / bound,
-                 peer_build * 1e3, solver.iter, peer_total * 1e3, "", "", "", ""])
+    rows.append(
+        [
+            name,
+            "pymdptoolbox",
+            peer_sweep * 1e3,
+            bound * 1e3,
+            peer_sweep / bound,
+            peer_build * 1e3,
+            solver.iter,
+            peer_total * 1e3,
+            "",
+            "",
+            "",
+            "",
+        ]
+    )
 
 
 def pymdp_from_arrays(transitions: np.ndarray, rewards: np.ndarray):
@@ -146,24 +172,45 @@ def main() -> None:
     dense = [(10, 2), (500, 10)] + ([] if quick else [(2000, 4)])
     for num_states, num_actions in dense:
         transitions, rewards = dense_case(num_states, num_actions, seed=num_states)
-        run_case(f"dense S={num_states} A={num_actions}",
-                 lambda t=transitions, r=rewards: TabularMDP(t, r, GAMMA),
-                 pymdp_from_arrays(transitions, rewards), bandwidth, rows)
+        run_case(
+            f"dense S={num_states} A={num_actions}",
+            lambda t=transitions, r=rewards: TabularMDP(t, r, GAMMA),
+            pymdp_from_arrays(transitions, rewards),
+            bandwidth,
+            rows,
+        )
     forests = [1000] if quick else [1000, 3000, 10_000]
     for size in forests:
         per_action, rewards = mdptoolbox.example.forest(S=size, is_sparse=True)
         mdp = TabularMDP(list(per_action), rewards, GAMMA)
-        run_case(f"forest S={size}", lambda p=per_action, r=rewards: TabularMDP(list(p), r, GAMMA),
-                 pymdp_from_sparse(mdp), bandwidth, rows)
+        run_case(
+            f"forest S={size}",
+            lambda p=per_action, r=rewards: TabularMDP(list(p), r, GAMMA),
+            pymdp_from_sparse(mdp),
+            bandwidth,
+            rows,
+        )
     grids = [100] if quick else [100, 1000]
     for side in grids:
         layout = open_grid_layout(side, side)
-        build = lambda l=layout: grid_world_mdp(l, slip=0.1, gamma=GAMMA)  # noqa: E731
+        build = lambda cells=layout: grid_world_mdp(cells, slip=0.1, gamma=GAMMA)  # noqa: E731
         peer = pymdp_from_sparse(build()) if side <= 100 else None
         run_case(f"grid {side}x{side}", build, peer, bandwidth, rows)
     print_table(
-        ["case", "solver", "sweep ms", "bound ms", "sweep/bound", "build ms", "iterations",
-         "end-to-end ms", "BLAS threads", "f32/f64 sweep", "e2e vs peer", "policy"],
+        [
+            "case",
+            "solver",
+            "sweep ms",
+            "bound ms",
+            "sweep/bound",
+            "build ms",
+            "iterations",
+            "end-to-end ms",
+            "BLAS threads",
+            "f32/f64 sweep",
+            "e2e vs peer",
+            "policy",
+        ],
         rows,
     )
 

@@ -29,9 +29,9 @@ def print_table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> None:
     """Print a plain-text table with right-aligned columns."""
     cells = [[_format(value) for value in row] for row in rows]
     widths = [max(len(str(h)), *(len(row[i]) for row in cells)) for i, h in enumerate(headers)]
-    print("  ".join(str(h).rjust(w) for h, w in zip(headers, widths)))
+    print("  ".join(str(h).rjust(w) for h, w in zip(headers, widths, strict=True)))
     for row in cells:
-        print("  ".join(value.rjust(w) for value, w in zip(row, widths)))
+        print("  ".join(value.rjust(w) for value, w in zip(row, widths, strict=True)))
 
 
 def _format(value: Any) -> str:
