@@ -40,21 +40,46 @@ def open_grid_layout(height: int, width: int) -> tuple[str, ...]:
 
 
 def _parse(layout: Sequence[str]) -> np.ndarray:
+    """The layout as a (height, width) array of one-byte cell codes, validated."""
     if isinstance(layout, str) or not layout:
         raise ValueError(f"layout must be a non-empty sequence of row strings; got {layout!r}")
     width = len(layout[0])
     for row_index, row in enumerate(layout):
         if len(row) != width:
             raise ValueError(f"layout row {row_index} has length {len(row)}; expected {width}")
-        unknown = set(row) - _CELLS
-        if unknown:
-            raise ValueError(
-                f"layout row {row_index} has unknown cells {sorted(unknown)}; use . # S G P"
-            )
-    grid = np.array([list(row) for row in layout])
-    if int((grid == "S").sum()) > 1:
+    text = "".join(layout)
+    unknown = set(text) - _CELLS
+    if unknown:
+        row_index = next(i for i, row in enumerate(layout) if set(row) & unknown)
+        raise ValueError(
+            f"layout row {row_index} has unknown cells {sorted(unknown)}; use . # S G P"
+        )
+    grid = np.frombuffer(text.encode("ascii"), dtype="S1").reshape(len(layout), width)
+    if int((grid == b"S").sum()) > 1:
         raise ValueError("layout has more than one start cell 'S'")
     return grid
+
+
+def _moves(grid: np.ndarray, slip: float) -> tuple[np.ndarray, np.ndarray]:
+    """Successors and probabilities, shape (S * 4, k): k = 1 without slip, else 3."""
+    height, width = grid.shape
+    num_states = height * width
+    walls = grid.ravel() == b"#"
+    states = np.arange(num_states)
+    rows, cols = np.divmod(states, width)
+    outcomes = [(0, 1.0 - slip)] if slip == 0.0 else [(0, 1.0 - slip), (1, slip / 2), (2, slip / 2)]
+    successors = np.empty((num_states, 4, len(outcomes)), dtype=np.int32)
+    probabilities = np.empty((num_states, 4, len(outcomes)))
+    for action in range(4):
+        directions = (action, *_PERPENDICULAR[action])
+        for slot, (which, probability) in enumerate(outcomes):
+            move_rows, move_cols = _MOVES[directions[which]]
+            target = np.clip(rows + move_rows, 0, height - 1) * width + np.clip(
+                cols + move_cols, 0, width - 1
+            )
+            successors[:, action, slot] = np.where(walls[target], states, target)
+            probabilities[:, action, slot] = probability
+    return successors.reshape(num_states * 4, -1), probabilities.reshape(num_states * 4, -1)
 
 
 def grid_world_mdp(
@@ -79,37 +104,21 @@ def grid_world_mdp(
     if not 0.0 <= slip <= 1.0:
         raise ValueError(f"slip must be in [0, 1]; got {slip!r}")
     grid = _parse(layout)
-    height, width = grid.shape
-    num_states = height * width
+    num_states = grid.size
     flat = grid.ravel()
-    walls, goals, pits = flat == "#", flat == "G", flat == "P"
-    rows, cols = np.divmod(np.arange(num_states), width)
-    triplets_row, triplets_col, triplets_p = [], [], []
-    for action in range(4):
-        side_a, side_b = _PERPENDICULAR[action]
-        for direction, probability in (
-            (action, 1.0 - slip),
-            (side_a, slip / 2),
-            (side_b, slip / 2),
-        ):
-            if probability == 0.0:
-                continue
-            target_rows = np.clip(rows + _MOVES[direction][0], 0, height - 1)
-            target_cols = np.clip(cols + _MOVES[direction][1], 0, width - 1)
-            target = target_rows * width + target_cols
-            target = np.where(walls[target], np.arange(num_states), target)
-            triplets_row.append(np.arange(num_states) * 4 + action)
-            triplets_col.append(target)
-            triplets_p.append(np.full(num_states, probability))
+    walls, goals, pits = flat == b"#", flat == b"G", flat == b"P"
+    successors, probabilities = _moves(grid, slip)
+    per_row = successors.shape[1]
+    # Each row s * 4 + a holds its k outcomes in order: CSR directly, duplicates merged later.
     matrix = sp.csr_matrix(
-        (np.concatenate(triplets_p), (np.concatenate(triplets_row), np.concatenate(triplets_col))),
+        (probabilities.ravel(), successors.ravel(), np.arange(0, successors.size + 1, per_row)),
         shape=(num_states * 4, num_states),
     )
     cell_reward = np.where(goals, goal_reward, np.where(pits, pit_reward, 0.0))
     rewards = step_reward + np.asarray(matrix @ cell_reward).reshape(num_states, 4)
     terminal = walls | goals | pits
     rewards[terminal] = 0.0
-    start = np.flatnonzero(flat == "S")
+    start = np.flatnonzero(flat == b"S")
     initial = int(start[0]) if start.size else int(np.flatnonzero(~terminal)[0])
     return TabularMDP(matrix, rewards, gamma, terminal=terminal, initial=initial)
 

@@ -7,12 +7,23 @@ product: one pass over T, through BLAS for dense MDPs and a CSR product for spar
 
 from __future__ import annotations
 
+import itertools
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
 from rlcore.mdp.model import TabularMDP
+
+try:  # SciPy's CSR kernel y += A x, which `A @ x` wraps; accumulating saves a pass.
+    from scipy.sparse._sparsetools import csr_matvec as _csr_matvec
+except ImportError:  # pragma: no cover - a SciPy without the private kernel
+    _csr_matvec = None
+
+#: Sparse T with at least this many nonzeros is multiplied in parallel row blocks.
+PARALLEL_NONZEROS = 1_000_000
 
 __all__ = [
     "BellmanOperator",
@@ -33,21 +44,69 @@ class BellmanOperator:
     Args:
         mdp: the MDP.
         dtype: float64 (default) or float32 (a float32 copy of T: half the bytes per sweep).
+        threads: for sparse T, the number of row blocks multiplied in parallel threads
+            (SciPy's CSR product releases the GIL). Default: the available cores, at most
+            4, when T has at least PARALLEL_NONZEROS nonzeros, else 1. Dense T uses BLAS's
+            own threads (limit them with threadpoolctl).
 
     """
 
-    def __init__(self, mdp: TabularMDP, dtype: Any = np.float64) -> None:
+    def __init__(
+        self, mdp: TabularMDP, dtype: Any = np.float64, threads: int | None = None
+    ) -> None:
         dtype = np.dtype(dtype)
         if dtype not in (np.dtype(np.float64), np.dtype(np.float32)):
             raise ValueError(f"dtype must be float64 or float32; got {dtype}")
         self.num_states, self.num_actions, self.dtype = mdp.num_states, mdp.num_actions, dtype
         self.gamma = dtype.type(mdp.gamma)
         matrix = mdp.transition_matrix
-        self.matrix: Any = matrix.astype(dtype, copy=False)
         self.sparse = sp.issparse(matrix)
         self.rewards = mdp.rewards.reshape(-1).astype(dtype)
         self.terminal = np.flatnonzero(mdp.terminal)
         self._q = np.empty(self.num_states * self.num_actions, dtype=dtype)
+        self._blocks: list[tuple[int, int, sp.csr_matrix]] = []
+        self._pool: ThreadPoolExecutor | None = None
+        if not self.sparse:
+            self.matrix: Any = matrix.astype(dtype, copy=False)
+            return
+        # gamma is folded into a copy of the nonzeros (indices shared): Q = R + (gamma T) V.
+        scaled = (matrix.data * mdp.gamma).astype(dtype)
+        self.matrix = sp.csr_matrix((scaled, matrix.indices, matrix.indptr), shape=matrix.shape)
+        threads = _default_threads(self.matrix.nnz) if threads is None else threads
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise ValueError(f"threads must be a positive integer; got {threads!r}")
+        self._blocks = _row_blocks(self.matrix, threads)
+        if len(self._blocks) > 1:
+            self._pool = ThreadPoolExecutor(len(self._blocks))
+
+    def __del__(self) -> None:
+        if getattr(self, "_pool", None) is not None:
+            self._pool.shutdown(wait=False)  # type: ignore[union-attr]
+
+    def _sparse_product(self, values: np.ndarray) -> None:
+        """Write R + (gamma T) V into the Q storage, one row block per thread."""
+
+        def multiply(block: tuple[int, int, sp.csr_matrix]) -> None:
+            start, stop, matrix = block
+            if _csr_matvec is None:
+                self._q[start:stop] = self.rewards[start:stop] + matrix @ values
+                return
+            out = self._q[start:stop]
+            np.copyto(out, self.rewards[start:stop])
+            _csr_matvec(
+                stop - start,
+                matrix.shape[1],
+                matrix.indptr,
+                matrix.indices,
+                matrix.data,
+                values,
+                out,
+            )
+
+        if self._pool is None:
+            multiply(self._blocks[0])
+        else:
+            list(self._pool.map(multiply, self._blocks))
 
     @property
     def nbytes(self) -> int:
@@ -60,11 +119,11 @@ class BellmanOperator:
     def q_values(self, values: np.ndarray) -> np.ndarray:
         """Q of shape (S, A) for V, which must be 0 on terminal states (reused storage)."""
         if self.sparse:
-            self._q[:] = self.matrix @ values
+            self._sparse_product(values.astype(self.dtype, copy=False))
         else:
             np.dot(self.matrix, values, out=self._q)
-        self._q *= self.gamma
-        self._q += self.rewards
+            self._q *= self.gamma
+            self._q += self.rewards
         return self._q.reshape(self.num_states, self.num_actions)
 
     def backup(self, values: np.ndarray, out: np.ndarray) -> np.ndarray:
@@ -74,6 +133,34 @@ class BellmanOperator:
         if self.terminal.size:
             out[self.terminal] = 0.0
         return q_values
+
+
+def _default_threads(nonzeros: int) -> int:
+    """Threads for a sparse product: the available cores (at most 4) for large T, else 1."""
+    if nonzeros < PARALLEL_NONZEROS:
+        return 1
+    available = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, min(4, available or 1))
+
+
+def _row_blocks(matrix: sp.csr_matrix, count: int) -> list[tuple[int, int, sp.csr_matrix]]:
+    """Split a CSR matrix into ``count`` row blocks of about equal nonzeros (views of its data)."""
+    targets = np.linspace(0, matrix.nnz, count + 1)
+    cuts = np.unique(np.searchsorted(matrix.indptr, targets).clip(0, matrix.shape[0]))
+    cuts[0], cuts[-1] = 0, matrix.shape[0]
+    blocks = []
+    for start, stop in itertools.pairwise(cuts):
+        low, high = matrix.indptr[start], matrix.indptr[stop]
+        block = sp.csr_matrix(
+            (
+                matrix.data[low:high],
+                matrix.indices[low:high],
+                matrix.indptr[start : stop + 1] - low,
+            ),
+            shape=(int(stop - start), matrix.shape[1]),
+        )
+        blocks.append((int(start), int(stop), block))
+    return blocks
 
 
 def max_over_actions(q_values: np.ndarray, out: np.ndarray) -> np.ndarray:

@@ -140,6 +140,7 @@ def value_iteration(
     stopping: Literal["span", "sup"] = "span",
     initial_values: Any = None,
     dtype: Any = np.float64,
+    threads: int | None = None,
 ) -> Solution:
     """Solve ``mdp`` by value iteration: V_(k+1)(s) = max_a [R(s, a) + gamma T V_k (s, a)].
 
@@ -163,7 +164,7 @@ def value_iteration(
     if stopping not in ("span", "sup"):
         raise ValueError(f"stopping must be 'span' or 'sup'; got {stopping!r}")
     _refuse_divergent(mdp, "value_iteration")
-    operator = BellmanOperator(mdp, dtype)
+    operator = BellmanOperator(mdp, dtype, threads)
     values = np.zeros(mdp.num_states, dtype=operator.dtype)
     if initial_values is not None:
         values[:] = np.where(

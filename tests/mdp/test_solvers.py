@@ -196,3 +196,19 @@ def test_large_sparse_grid_world_solves():
 def test_bad_solver_arguments_name_the_value(call, message):
     with pytest.raises(ValueError, match=message):
         call(hallway_mdp())
+
+
+def test_threaded_sparse_product_equals_the_single_threaded_one():
+    from rlcore.mdp.bellman import BellmanOperator
+
+    mdp = grid_world_mdp(open_grid_layout(60, 60), slip=0.2, gamma=0.95)
+    values = np.random.default_rng(0).random(mdp.num_states) * ~mdp.terminal
+    single = BellmanOperator(mdp, threads=1).q_values(values).copy()
+    for threads in (2, 3):
+        assert np.array_equal(BellmanOperator(mdp, threads=threads).q_values(values), single)
+    expected = mdp.rewards + mdp.gamma * (mdp.transition_matrix @ values).reshape(-1, 4)
+    assert np.allclose(single, expected, rtol=1e-14, atol=1e-14)
+    threaded = value_iteration(mdp, tol=1e-8, threads=2)
+    assert np.array_equal(threaded.values, value_iteration(mdp, tol=1e-8, threads=1).values)
+    with pytest.raises(ValueError, match="threads must be a positive integer; got 0"):
+        BellmanOperator(mdp, threads=0)
