@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import click
 
+from rlcore.cli.bandit import bandit
 from rlcore.cli.solve import solve
 
 __all__ = ["COMMANDS", "main"]
 
-COMMANDS: tuple[click.Command, ...] = (solve,)
+COMMANDS: tuple[click.Command, ...] = (solve, bandit)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})

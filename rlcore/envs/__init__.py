@@ -1,8 +1,16 @@
-"""Gymnasium environments: TabularEnv over a TabularMDP, the hallway, chains, grid worlds.
+"""Environments: TabularEnv over a TabularMDP, the hallway, chains, grid worlds, bandits.
 
 Importing this package registers them under ``rlcore/`` (``gymnasium.make("rlcore/Hallway-v0")``).
 """
 
+from rlcore.envs.bandits import (
+    Bandit,
+    BanditEnv,
+    BernoulliBandit,
+    ContextualBandit,
+    GaussianBandit,
+    LinearContextualBandit,
+)
 from rlcore.envs.generators import ChainEnv, RandomMDPEnv, chain_mdp, random_mdp
 from rlcore.envs.grid_world import ARROWS, GridWorldEnv, grid_world_mdp, open_grid_layout
 from rlcore.envs.hallway import HallwayEnv, hallway_mdp
@@ -15,9 +23,15 @@ register_envs()
 __all__ = [
     "ARROWS",
     "ENVIRONMENTS",
+    "Bandit",
+    "BanditEnv",
+    "BernoulliBandit",
     "ChainEnv",
+    "ContextualBandit",
+    "GaussianBandit",
     "GridWorldEnv",
     "HallwayEnv",
+    "LinearContextualBandit",
     "RandomMDPEnv",
     "TabularEnv",
     "action_arrows",

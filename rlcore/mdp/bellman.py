@@ -59,7 +59,7 @@ class BellmanOperator:
             raise ValueError(f"dtype must be float64 or float32; got {dtype}")
         self.num_states, self.num_actions, self.dtype = mdp.num_states, mdp.num_actions, dtype
         self.gamma = dtype.type(mdp.gamma)
-        matrix = mdp.transition_matrix
+        matrix: Any = mdp.transition_matrix
         self.sparse = sp.issparse(matrix)
         self.rewards = mdp.rewards.reshape(-1).astype(dtype)
         self.terminal = np.flatnonzero(mdp.terminal)

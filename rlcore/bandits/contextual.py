@@ -1,0 +1,203 @@
+"""Contextual bandit agents: one bandit per context, and linear models of the reward.
+
+>>> import numpy as np
+>>> agent = LinUCB(num_arms=2, dimension=2, alpha=1.0)
+>>> for _ in range(20):
+...     agent.update(0, 1.0, context=np.array([1.0, 0.0]))
+...     agent.update(1, 1.0, context=np.array([0.0, 1.0]))
+>>> agent.select(context=np.array([0.0, 1.0]))
+1
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable, Hashable
+from typing import Any, Protocol
+
+import numpy as np
+
+from rlcore.bandits.persistence import SavableAgent
+from rlcore.bandits.validation import check_arm, check_integer, check_num_arms, check_positive
+from rlcore.saving import load_file, save_file
+from rlcore.seeding import generator_from_state, generator_state, make_rng
+
+__all__ = ["LinUCB", "LinearThompsonSampling", "PerContext"]
+
+
+class _Agent(Protocol):
+    def select(self, context: Any = None) -> int: ...
+
+    def update(self, arm: int, reward: float, context: Any = None) -> None: ...
+
+
+class PerContext:
+    """The chapter's contextual bandit agent: an independent bandit agent for each context.
+
+    ``agent_factory(context)`` builds the agent for a context the first time it is seen, e.g.
+    ``PerContext(lambda context: UCB1(3, seed=context))``; contexts are hashable (ints for
+    :class:`~rlcore.envs.bandits.ContextualBandit`). ``select(context)`` and
+    ``update(arm, reward, context)`` go to that context's agent.
+    """
+
+    def __init__(self, agent_factory: Callable[[Any], _Agent]) -> None:
+        if not callable(agent_factory):
+            raise ValueError(f"agent_factory must be callable; got {agent_factory!r}")
+        self.agent_factory = agent_factory
+        self.agents: dict[Hashable, _Agent] = {}
+
+    def agent_for(self, context: Hashable) -> _Agent:
+        """Return the agent of ``context``, building it on first sight."""
+        if context is None:
+            raise ValueError("PerContext needs a context for every select and update; got None")
+        if isinstance(context, np.integer):
+            context = int(context)
+        agent = self.agents.get(context)
+        if agent is None:
+            agent = self.agents[context] = self.agent_factory(context)
+        return agent
+
+    def select(self, context: Hashable = None) -> int:
+        """Return the arm that ``context``'s agent selects."""
+        return self.agent_for(context).select()
+
+    def update(self, arm: int, reward: float, context: Hashable = None) -> None:
+        """Pass the round's outcome to ``context``'s agent."""
+        self.agent_for(context).update(arm, reward)
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Save every context's agent (each must be savable) to one file."""
+        arrays: dict[str, np.ndarray] = {}
+        contexts: list[dict[str, Any]] = []
+        for index, (context, agent) in enumerate(self.agents.items()):
+            if not isinstance(agent, SavableAgent) or not isinstance(context, (int, str)):
+                raise TypeError(f"cannot save context {context!r}'s agent {agent!r}")
+            agent_arrays, state = agent._state()
+            arrays.update({f"{index}/{name}": value for name, value in agent_arrays.items()})
+            contexts.append({"context": context, "agent": type(agent).__name__, "state": state})
+        save_file(path, arrays, {"agent": "PerContext", "contexts": contexts})
+
+    @classmethod
+    def load(
+        cls, path: str | os.PathLike[str], agent_factory: Callable[[Any], _Agent]
+    ) -> PerContext:
+        """Load what :meth:`save` wrote, rebuilding each context's agent with ``agent_factory``."""
+        arrays, metadata = load_file(path)
+        if metadata.get("agent") != "PerContext":
+            raise ValueError(f"{os.fspath(path)!r} holds a {metadata.get('agent')!r} agent")
+        per_context = cls(agent_factory)
+        for index, entry in enumerate(metadata["contexts"]):
+            agent = per_context.agent_for(entry["context"])
+            prefix = f"{index}/"
+            own = {name[len(prefix):]: value for name, value in arrays.items()
+                   if name.startswith(prefix)}
+            agent._restore(own, entry["state"])  # type: ignore[attr-defined]
+        return per_context
+
+
+class _LinearModel(SavableAgent):
+    """Per-arm ridge regression: A_a = lambda I + sum x x^T, b_a = sum r x, theta_a = A_a^-1 b_a."""
+
+    def __init__(self, num_arms: int, dimension: int, regularization: float, seed: int) -> None:
+        self.num_arms = check_num_arms(num_arms)
+        self.dimension = check_integer("dimension", dimension)
+        self.regularization = check_positive("regularization", regularization)
+        self.seed = seed
+        self.rng = make_rng(seed)
+        self.arm_order = self.rng.permutation(self.num_arms)
+        identity = np.eye(self.dimension) / self.regularization
+        self.inverse_covariances = np.repeat(identity[None], self.num_arms, axis=0)
+        self.reward_vectors = np.zeros((self.num_arms, self.dimension))
+        self.theta = np.zeros((self.num_arms, self.dimension))
+
+    def _features(self, context: Any) -> np.ndarray:
+        features = np.asarray(context, dtype=float) if context is not None else None
+        if features is None or features.shape != (self.dimension,):
+            shape = None if features is None else features.shape
+            raise ValueError(
+                f"context must be a feature vector of shape ({self.dimension},); got {shape}"
+            )
+        return features
+
+    def _means_and_widths(self, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return theta_a . x and sqrt(x^T A_a^-1 x) for every arm."""
+        projected = self.inverse_covariances @ features
+        return self.theta @ features, np.sqrt(np.maximum(projected @ features, 0.0))
+
+    def _best(self, scores: np.ndarray) -> int:
+        return int(self.arm_order[int(np.argmax(scores[self.arm_order]))])
+
+    def update(self, arm: int, reward: float, context: Any = None) -> None:
+        """Add (x, reward) to ``arm``'s regression (Sherman-Morrison update of A_a^-1)."""
+        check_arm(arm, self.num_arms)
+        features = self._features(context)
+        inverse = self.inverse_covariances[arm]
+        projected = inverse @ features
+        inverse -= np.outer(projected, projected) / (1.0 + features @ projected)
+        self.reward_vectors[arm] += reward * features
+        self.theta[arm] = inverse @ self.reward_vectors[arm]
+
+    def _state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        arrays = {
+            "inverse_covariances": self.inverse_covariances, "reward_vectors": self.reward_vectors,
+            "theta": self.theta, "arm_order": self.arm_order,
+        }
+        return arrays, {"rng": generator_state(self.rng)}
+
+    def _restore(self, arrays: dict[str, np.ndarray], metadata: dict[str, Any]) -> None:
+        for name in ("inverse_covariances", "reward_vectors", "theta", "arm_order"):
+            setattr(self, name, arrays[name].copy())
+        self.rng = generator_from_state(metadata["rng"])
+
+
+class LinUCB(_LinearModel):
+    """LinUCB (disjoint model): pull argmax_a theta_a . x + alpha sqrt(x^T A_a^-1 x).
+
+    ``context`` is the feature vector x, shape (d,). Ties go to a random priority order
+    drawn from ``seed``. Reference: Li, Chu, Langford and Schapire, "A contextual-bandit
+    approach to personalized news article recommendation", WWW 2010, algorithm 1.
+    """
+
+    def __init__(
+        self, num_arms: int, dimension: int, alpha: float = 1.0, *,
+        regularization: float = 1.0, seed: int = 0,
+    ) -> None:
+        super().__init__(num_arms, dimension, regularization, seed)
+        if not (math.isfinite(alpha) and alpha >= 0):
+            raise ValueError(f"alpha must be non-negative and finite; got {alpha!r}")
+        self.alpha = float(alpha)
+
+    def select(self, context: Any = None) -> int:
+        """Return the arm with the highest upper confidence bound for feature vector ``context``."""
+        means, widths = self._means_and_widths(self._features(context))
+        return self._best(means + self.alpha * widths)
+
+    def _config(self) -> dict[str, Any]:
+        return {"num_arms": self.num_arms, "dimension": self.dimension, "alpha": self.alpha,
+                "regularization": self.regularization, "seed": self.seed}
+
+
+class LinearThompsonSampling(_LinearModel):
+    """Linear Thompson sampling: theta~_a ~ N(theta_a, v^2 A_a^-1), pull argmax_a theta~_a . x.
+
+    With a separate model per arm, theta~_a . x ~ N(theta_a . x, v^2 x^T A_a^-1 x), which is
+    what is drawn. Reference: Agrawal and Goyal, "Thompson sampling for contextual bandits
+    with linear payoffs", ICML 2013.
+    """
+
+    def __init__(
+        self, num_arms: int, dimension: int, scale: float = 0.1, *,
+        regularization: float = 1.0, seed: int = 0,
+    ) -> None:
+        super().__init__(num_arms, dimension, regularization, seed)
+        self.scale = check_positive("scale", scale)
+
+    def select(self, context: Any = None) -> int:
+        """Return the arm with the highest sampled reward for feature vector ``context``."""
+        means, widths = self._means_and_widths(self._features(context))
+        return self._best(means + self.scale * widths * self.rng.standard_normal(self.num_arms))
+
+    def _config(self) -> dict[str, Any]:
+        return {"num_arms": self.num_arms, "dimension": self.dimension, "scale": self.scale,
+                "regularization": self.regularization, "seed": self.seed}

@@ -1,0 +1,121 @@
+"""``rlcore bandit``: play a bandit agent over many seeds and report regret against the bound.
+
+Example: ``rlcore bandit --agent thompson --means 0.1,0.5,0.9 --horizon 100000 --seeds 100``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import click
+import numpy as np
+from tqdm import tqdm
+
+from rlcore.bandits import (
+    KLUCB,
+    UCB1,
+    BatchedBanditResult,
+    EpsilonGreedy,
+    ExploreThenCommit,
+    ThompsonSampling,
+    lai_robbins_bound,
+    regret_interval,
+    run_bandit,
+    run_bandit_batch,
+)
+from rlcore.envs.bandits import BernoulliBandit
+from rlcore.seeding import spawn_seeds
+
+__all__ = ["AGENTS", "bandit"]
+
+AgentFactory = Callable[[int, dict[str, Any], int], Any]
+
+AGENTS: dict[str, AgentFactory] = {
+    "epsilon-greedy": lambda arms, options, seed: EpsilonGreedy(
+        arms, options["epsilon"], seed=seed
+    ),
+    "explore-then-commit": lambda arms, options, seed: ExploreThenCommit(
+        arms, options["explore_steps"], seed=seed
+    ),
+    "ucb1": lambda arms, options, seed: UCB1(arms, seed=seed),
+    "kl-ucb": lambda arms, options, seed: KLUCB(arms, seed=seed),
+    "thompson": lambda arms, options, seed: ThompsonSampling(arms, seed=seed),
+}
+"""The agents the command can run, by name: ``factory(num_arms, options, seed)``."""
+
+_BLOCK = 100  # seeds per batched block (and per progress-bar step)
+
+
+def _parse_means(_context: click.Context, _parameter: click.Parameter, text: str) -> list[float]:
+    try:
+        means = [float(part) for part in text.split(",")]
+    except ValueError:
+        raise click.BadParameter(f"expected comma-separated numbers; got {text!r}") from None
+    for arm, mean in enumerate(means):
+        if not 0.0 <= mean <= 1.0:
+            raise click.BadParameter(f"means[{arm}] must be in [0, 1]; got {mean}")
+    return means
+
+
+def _play(
+    means: list[float], agent: str, options: dict[str, Any], horizon: int, seeds: int,
+    seed: int, online: bool,
+) -> BatchedBanditResult:
+    """Play ``seeds`` runs, ``_BLOCK`` seeds at a time, with a progress bar over seeds."""
+    env, histories, totals = BernoulliBandit(means), [], []
+    rounds = np.arange(1, horizon + 1)
+    with tqdm(total=seeds, desc=f"{agent}", unit="seed") as bar:
+        for block, child in enumerate(spawn_seeds(seed, -(-seeds // _BLOCK))):
+            size = min(_BLOCK, seeds - block * _BLOCK)
+            if online:
+                runs = [run_bandit(env, AGENTS[agent](len(means), options, run_seed), horizon,
+                                   seed=run_seed) for run_seed in spawn_seeds(child, size)]
+                histories.append(np.stack([run.regret for run in runs]))
+                totals.append(np.array([run.rewards.sum() for run in runs]))
+            else:
+                result = run_bandit_batch(env, AGENTS[agent](len(means), options, 0), horizon,
+                                          num_seeds=size, seed=child, block_size=size)
+                rounds = result.rounds
+                histories.append(result.regret)
+                totals.append(result.total_rewards)
+            bar.update(size)
+    if online:
+        keep = np.unique(np.append(np.arange(max(1, horizon // 1000), horizon + 1,
+                                             max(1, horizon // 1000)), horizon)) - 1
+        return BatchedBanditResult(rounds[keep], np.concatenate(histories)[:, keep],
+                                   np.concatenate(totals))
+    return BatchedBanditResult(rounds, np.concatenate(histories), np.concatenate(totals))
+
+
+@click.command("bandit")
+@click.option("--agent", type=click.Choice(sorted(AGENTS)), default="thompson", show_default=True)
+@click.option("--means", callback=_parse_means, default="0.1,0.5,0.9", show_default=True,
+              help="Comma-separated Bernoulli means, one per arm.")
+@click.option("--horizon", type=click.IntRange(min=1), default=10_000, show_default=True)
+@click.option("--seeds", type=click.IntRange(min=1), default=100, show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--epsilon", type=click.FloatRange(0, 1), default=0.1, show_default=True)
+@click.option("--explore-steps", type=click.IntRange(min=0), default=100, show_default=True)
+@click.option("--online", is_flag=True, help="Play each seed round by round instead of batched.")
+@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Write the regret plot (PNG) here.")
+def bandit(
+    agent: str, means: list[float], horizon: int, seeds: int, seed: int, epsilon: float,
+    explore_steps: int, online: bool, plot: Path | None,
+) -> None:
+    """Play a bandit agent on Bernoulli arms and compare its regret with the Lai-Robbins bound."""
+    options = {"epsilon": epsilon, "explore_steps": explore_steps}
+    result = _play(means, agent, options, horizon, seeds, seed, online)
+    mean, low, high = regret_interval(result.final_regret)
+    bound = lai_robbins_bound(means, horizon)
+    click.echo(f"agent {agent}, means {means}, horizon {horizon}, {seeds} seeds")
+    click.echo(f"final regret: mean {mean:.2f}, 95% interval [{low:.2f}, {high:.2f}]")
+    ratio = f"{mean / bound:.2f}" if bound > 0 else "n/a"
+    click.echo(f"Lai-Robbins bound at T={horizon}: {bound:.2f} (regret / bound = {ratio})")
+    if plot is not None:
+        from rlcore.bandits.plots import plot_regret
+
+        plot_regret({agent: result}, means, plot)
+        click.echo(f"wrote {plot}")
