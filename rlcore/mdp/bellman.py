@@ -22,6 +22,9 @@ try:  # SciPy's CSR kernel y += A x, which `A @ x` wraps; accumulating saves a p
 except ImportError:  # pragma: no cover - a SciPy without the private kernel
     _csr_matvec = None
 
+#: Dense T with at most this many entries is copied with gamma folded in.
+SMALL_DENSE_ENTRIES = 65_536
+
 #: Sparse T with at least this many nonzeros is multiplied in parallel row blocks.
 PARALLEL_NONZEROS = 1_000_000
 
@@ -58,7 +61,7 @@ class BellmanOperator:
         if dtype not in (np.dtype(np.float64), np.dtype(np.float32)):
             raise ValueError(f"dtype must be float64 or float32; got {dtype}")
         self.num_states, self.num_actions, self.dtype = mdp.num_states, mdp.num_actions, dtype
-        self.gamma = dtype.type(mdp.gamma)
+        self._scale = dtype.type(mdp.gamma)  # what the product still has to multiply by
         matrix: Any = mdp.transition_matrix
         self.sparse = sp.issparse(matrix)
         self.rewards = mdp.rewards.reshape(-1).astype(dtype)
@@ -67,7 +70,11 @@ class BellmanOperator:
         self._blocks: list[tuple[int, int, sp.csr_matrix]] = []
         self._pool: ThreadPoolExecutor | None = None
         if not self.sparse:
-            self.matrix: Any = matrix.astype(dtype, copy=False)
+            if matrix.size <= SMALL_DENSE_ENTRIES:  # cheap to copy: fold gamma in, save a pass
+                self.matrix: Any = (matrix * mdp.gamma).astype(dtype)
+                self._scale = dtype.type(1.0)
+            else:  # no copy of a large T
+                self.matrix = matrix.astype(dtype, copy=False)
             return
         # gamma is folded into a copy of the nonzeros (indices shared): Q = R + (gamma T) V.
         scaled = (matrix.data * mdp.gamma).astype(dtype)
@@ -122,7 +129,8 @@ class BellmanOperator:
             self._sparse_product(values.astype(self.dtype, copy=False))
         else:
             np.dot(self.matrix, values, out=self._q)
-            self._q *= self.gamma
+            if self._scale != 1.0:
+                self._q *= self._scale
             self._q += self.rewards
         return self._q.reshape(self.num_states, self.num_actions)
 
