@@ -9,11 +9,13 @@ from __future__ import annotations
 import click
 
 from rlcore.cli.bandit import bandit
+from rlcore.cli.bench import bench
 from rlcore.cli.solve import solve
+from rlcore.cli.train import train
 
 __all__ = ["COMMANDS", "main"]
 
-COMMANDS: tuple[click.Command, ...] = (solve, bandit)
+COMMANDS: tuple[click.Command, ...] = (solve, train, bandit, bench)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})

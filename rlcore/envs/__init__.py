@@ -17,6 +17,7 @@ from rlcore.envs.hallway import HallwayEnv, hallway_mdp
 from rlcore.envs.registration import ENVIRONMENTS, register_envs
 from rlcore.envs.tabular import TabularEnv, check_discrete_action
 from rlcore.envs.toy_text import action_arrows, grid_shape, mdp_from_gymnasium
+from rlcore.envs.wrappers import RandomStartWrapper
 
 register_envs()
 
@@ -33,6 +34,7 @@ __all__ = [
     "HallwayEnv",
     "LinearContextualBandit",
     "RandomMDPEnv",
+    "RandomStartWrapper",
     "TabularEnv",
     "action_arrows",
     "chain_mdp",

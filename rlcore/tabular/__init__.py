@@ -1,6 +1,14 @@
-"""Tabular learners: exploration strategies and schedules (learners to come)."""
+"""Tabular learners: Q-learning, SARSA, expected SARSA; exploration, schedules, stopping rules.
 
+>>> from rlcore.envs import HallwayEnv
+>>> agent = QLearning(HallwayEnv(), learning_rate=1.0, gamma=0.9, epsilon=0.5, seed=0)
+>>> agent.learn(200).policy()[:4].tolist()
+[1, 1, 1, 1]
+"""
+
+from rlcore.tabular.batched import BatchedResult, run_batched
 from rlcore.tabular.exploration import EpsilonGreedy, Greedy, Softmax, greedy_action
+from rlcore.tabular.learners import LEARNERS, ExpectedSarsa, QLearning, Sarsa, TabularLearner
 from rlcore.tabular.schedules import (
     Constant,
     Exponential,
@@ -8,15 +16,35 @@ from rlcore.tabular.schedules import (
     VisitCount,
     parse_schedule,
 )
+from rlcore.tabular.stopping import StoppingRules, StopReason
+from rlcore.tabular.updates import (
+    expected_sarsa_update,
+    q_learning_update,
+    sarsa_update,
+    td_update,
+)
 
 __all__ = [
+    "LEARNERS",
+    "BatchedResult",
     "Constant",
     "EpsilonGreedy",
+    "ExpectedSarsa",
     "Exponential",
     "Greedy",
     "Linear",
+    "QLearning",
+    "Sarsa",
     "Softmax",
+    "StopReason",
+    "StoppingRules",
+    "TabularLearner",
     "VisitCount",
+    "expected_sarsa_update",
     "greedy_action",
     "parse_schedule",
+    "q_learning_update",
+    "run_batched",
+    "sarsa_update",
+    "td_update",
 ]

@@ -1,0 +1,169 @@
+"""Exact diagnostics while learning: the chapter's two ways to judge a learner, from one run.
+
+:class:`ExactDiagnostics` is a callback for any learner's ``learn`` that, every ``every``
+steps, scores the learner against the true MDP (policy evaluation on the model, not Monte
+Carlo) and records, under fixed names:
+
+- ``eval/value_error``: ||Q - Q*||_inf over non-terminal states (learners with a
+  ``q_values`` (S, A) table; NaN for others);
+- ``eval/policy_value``: V^pi(s0) of the current greedy policy, exactly;
+- ``eval/gap``: V*(s0) - V^pi(s0) (s0 drawn from the MDP's start distribution);
+- ``rollout/episodes``, ``rollout/episode_return`` (mean return of the episodes finished
+  since the previous record), ``rollout/cumulative_return`` (the reward earned while
+  learning, summed over finished episodes);
+- ``time/steps``: the learner's step count.
+
+It also keeps :attr:`ExactDiagnostics.first_epsilon_optimal_step`, the first recorded step
+at which the gap was at most ``epsilon`` (how long the learner took to become
+epsilon-optimal, on a grid of ``every`` steps).
+
+It needs only ``num_timesteps`` and either ``q_values`` (an (S, A) array) or ``policy()``
+from the learner, and reads ``episode_returns`` when present, so model-based and other
+learners can use it too.
+
+The discount: the reference is the MDP solved at ``gamma`` when given, else at the
+learner's own ``gamma`` attribute (the problem it is solving), else at the MDP's gamma.
+
+>>> from rlcore.envs import HallwayEnv
+>>> from rlcore.tabular import QLearning
+>>> env = HallwayEnv()
+>>> diagnostics = ExactDiagnostics(env, every=50, epsilon=1.0)
+>>> agent = QLearning(env, learning_rate=1.0, gamma=0.9, epsilon=0.5, seed=0)
+>>> _ = agent.learn(200, callback=diagnostics)
+>>> diagnostics.history[STEPS]
+[0, 50, 100, 150, 200]
+>>> [round(gap, 1) for gap in diagnostics.history[GAP]]
+[728.0, 0.0, 0.0, 0.0, 0.0]
+>>> diagnostics.first_epsilon_optimal_step
+50
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from rlcore.envs import TabularEnv, mdp_from_gymnasium
+from rlcore.evaluation.metrics import ExactReference
+from rlcore.mdp import TabularMDP, greedy_policy
+
+__all__ = [
+    "CUMULATIVE_RETURN",
+    "EPISODES",
+    "EPISODE_RETURN",
+    "GAP",
+    "METRICS",
+    "POLICY_VALUE",
+    "STEPS",
+    "VALUE_ERROR",
+    "ExactDiagnostics",
+    "model_of",
+]
+
+STEPS = "time/steps"
+VALUE_ERROR = "eval/value_error"
+POLICY_VALUE = "eval/policy_value"
+GAP = "eval/gap"
+EPISODES = "rollout/episodes"
+EPISODE_RETURN = "rollout/episode_return"
+CUMULATIVE_RETURN = "rollout/cumulative_return"
+#: Every metric name, in the order records list them.
+METRICS = (STEPS, VALUE_ERROR, POLICY_VALUE, GAP, EPISODES, EPISODE_RETURN, CUMULATIVE_RETURN)
+
+
+def model_of(source: TabularMDP | gym.Env[Any, Any], *, gamma: float = 0.99) -> TabularMDP:
+    """The true MDP of ``source``: itself, an rlcore env's ``mdp``, or a toy-text env's model.
+
+    ``gamma`` is used only for toy-text envs, whose model carries no discount.
+    """
+    if isinstance(source, TabularMDP):
+        return source
+    unwrapped: Any = source.unwrapped
+    if isinstance(unwrapped, TabularEnv):
+        return unwrapped.mdp
+    if isinstance(getattr(unwrapped, "mdp", None), TabularMDP):
+        return unwrapped.mdp
+    return mdp_from_gymnasium(source, gamma=gamma)
+
+
+def _greedy_policy(learner: Any) -> np.ndarray:
+    table = getattr(learner, "q_values", None)
+    if isinstance(table, np.ndarray) and table.ndim == 2:
+        return greedy_policy(table)
+    policy = getattr(learner, "policy", None)
+    if callable(policy):
+        return np.asarray(policy())
+    raise TypeError(
+        f"{type(learner).__name__} has neither a q_values (S, A) array nor a policy() method"
+    )
+
+
+class ExactDiagnostics:
+    """Record exact metrics every ``every`` steps (see the module docstring).
+
+    Args:
+        model: the true MDP, or an env whose model is known (rlcore envs, toy text).
+        every: the recording period in steps (``learn`` reads this attribute).
+        epsilon: the gap below which the greedy policy counts as epsilon-optimal.
+        gamma: the discount of the reference; default: the learner's, else the MDP's.
+
+    """
+
+    def __init__(
+        self,
+        model: TabularMDP | gym.Env[Any, Any],
+        *,
+        every: int = 1000,
+        epsilon: float = 0.01,
+        gamma: float | None = None,
+    ) -> None:
+        if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+            raise ValueError(f"every must be a positive integer; got {every!r}")
+        if not epsilon >= 0:
+            raise ValueError(f"epsilon must be a non-negative number; got {epsilon!r}")
+        self.mdp = model_of(model, gamma=gamma if gamma is not None else 0.99)
+        self.every = every
+        self.epsilon = float(epsilon)
+        self.gamma = gamma
+        self.history: dict[str, list[Any]] = {name: [] for name in METRICS}
+        self.first_epsilon_optimal_step: int | None = None
+        self._references: dict[float, ExactReference] = {}
+        self._episodes_seen = 0
+
+    def reference(self, learner: Any = None) -> ExactReference:
+        """The solved MDP the learner is compared with (at the discount described above)."""
+        gamma = self.gamma if self.gamma is not None else getattr(learner, "gamma", None)
+        gamma = self.mdp.gamma if gamma is None else float(gamma)
+        if gamma not in self._references:
+            self._references[gamma] = ExactReference(self.mdp.with_gamma(gamma))
+        return self._references[gamma]
+
+    def __call__(self, learner: Any) -> bool:
+        """Record the learner's current metrics (once per step count); never stops learning."""
+        step = int(getattr(learner, "num_timesteps", 0))
+        if self.history[STEPS] and self.history[STEPS][-1] == step:
+            return True
+        reference, policy = self.reference(learner), _greedy_policy(learner)
+        try:
+            policy_value = reference.policy_value(policy)
+        except ValueError:  # gamma = 1 and the greedy policy never terminates
+            policy_value = float("-inf")
+        table = getattr(learner, "q_values", None)
+        error = reference.value_error(table) if isinstance(table, np.ndarray) else float("nan")
+        gap = reference.optimal_start_value - policy_value
+        returns = list(getattr(learner, "episode_returns", []))
+        recent = returns[self._episodes_seen :]
+        self._episodes_seen = len(returns)
+        row = (step, error, policy_value, gap, len(returns),
+               float(np.mean(recent)) if recent else float("nan"), float(np.sum(returns)))
+        for name, value in zip(METRICS, row, strict=True):
+            self.history[name].append(value)
+        if self.first_epsilon_optimal_step is None and gap <= self.epsilon:
+            self.first_epsilon_optimal_step = step
+        return True
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The history as arrays, one per metric name, all of shape (records,)."""
+        return {name: np.asarray(values) for name, values in self.history.items()}

@@ -1,0 +1,75 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from rlcore.envs import HallwayEnv, TabularEnv, mdp_from_gymnasium
+from rlcore.evaluation import ExactDiagnostics
+from rlcore.tabular import (
+    ExpectedSarsa,
+    Linear,
+    QLearning,
+    Sarsa,
+    Softmax,
+    VisitCount,
+    run_batched,
+)
+
+
+def lake() -> TabularEnv:
+    return TabularEnv(mdp_from_gymnasium(gym.make("FrozenLake-v1")), max_episode_steps=60)
+
+
+@pytest.mark.parametrize("cls", [QLearning, Sarsa, ExpectedSarsa])
+@pytest.mark.parametrize(
+    "kwargs",
+    [{}, {"learning_rate": VisitCount(0.8), "epsilon": Linear(1.0, 0.05, 1500)}],
+)
+def test_each_seed_is_bit_identical_to_its_single_run(cls: type, kwargs: dict) -> None:
+    seeds = [0, 5, 17]
+    result = run_batched(lake(), seeds=seeds, total_steps=3000, learner=cls, **kwargs)
+    for index, seed in enumerate(seeds):
+        single = cls(lake(), seed=seed, **kwargs).learn(3000)
+        assert np.array_equal(result.q_values[index], single.q_values)
+        assert np.array_equal(result.visits[index], single.visits)
+        assert result.episode_returns[index].tolist() == single.episode_returns
+        assert result.episode_lengths[index].tolist() == single.episode_lengths
+
+
+def test_one_seed_on_the_hallway_equals_the_single_run() -> None:
+    kwargs = {"learning_rate": 1.0, "gamma": 0.9, "epsilon": 0.5}
+    result = run_batched(HallwayEnv(), seeds=[42], total_steps=500, **kwargs)
+    single = QLearning(HallwayEnv(), seed=42, **kwargs).learn(500)
+    assert np.array_equal(result.q_values[0], single.q_values)
+
+
+def test_gaps_match_the_exact_diagnostics_callback() -> None:
+    env = lake()
+    result = run_batched(env, seeds=[1, 2], total_steps=2000, learner="sarsa", eval_every=500,
+                         epsilon_optimal=0.5)
+    assert result.record_steps.tolist() == [0, 500, 1000, 1500, 2000]
+    for index, seed in enumerate([1, 2]):
+        diagnostics = ExactDiagnostics(env, every=500, epsilon=0.5)
+        Sarsa(lake(), seed=seed).learn(2000, callback=diagnostics)
+        assert np.allclose(result.gaps[:, index], diagnostics.history["eval/gap"], atol=1e-9)
+        expected = diagnostics.first_epsilon_optimal_step
+        assert result.first_epsilon_optimal_step[index] == (-1 if expected is None else expected)
+
+
+def test_seed_count_and_shapes() -> None:
+    result = run_batched(HallwayEnv(), seeds=7, total_steps=10)
+    assert result.seeds.tolist() == list(range(7))
+    assert result.q_values.shape == (7, 5, 2) and result.policies().shape == (7, 5)
+    assert len(result.episode_returns) == 7
+
+
+def test_bad_arguments() -> None:
+    with pytest.raises(ValueError, match="unknown learner 'dqn'"):
+        run_batched(HallwayEnv(), seeds=2, total_steps=10, learner="dqn")
+    with pytest.raises(ValueError, match="epsilon-greedy and greedy"):
+        run_batched(HallwayEnv(), seeds=2, total_steps=10, exploration=Softmax(1.0))  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="TabularMDP or an rlcore TabularEnv"):
+        run_batched(gym.make("FrozenLake-v1"), seeds=2, total_steps=10)
+    with pytest.raises(ValueError, match="seeds"):
+        run_batched(HallwayEnv(), seeds=0, total_steps=10)
+    with pytest.raises(ValueError, match=r"learning_rate must stay in \[0, 1\]"):
+        run_batched(HallwayEnv(), seeds=2, total_steps=10, learning_rate=-1.0)

@@ -1,0 +1,44 @@
+from pathlib import Path
+
+from click.testing import CliRunner
+
+from rlcore.cli import main
+from rlcore.cli.train import TRAINERS
+from rlcore.tabular import QLearning
+
+
+def test_table_has_the_three_tabular_learners() -> None:
+    assert {"q-learning", "sarsa", "expected-sarsa"} <= set(TRAINERS)
+
+
+def test_train_q_learning_on_frozen_lake_and_save(tmp_path: Path) -> None:
+    path = tmp_path / "agent.safetensors"
+    result = CliRunner().invoke(main, [
+        "train", "q-learning", "--env", "FrozenLake-v1", "--steps", "3000", "--seed", "1",
+        "--learning-rate", "linear:0.5,0.05,3000", "--epsilon", "0.3", "--save", str(path),
+        "--eval-episodes", "10", "--no-progress",
+    ])
+    assert result.exit_code == 0, result.output
+    assert "return while learning" in result.output and "greedy evaluation" in result.output
+    assert "exact optimality gap" in result.output and "H" in result.output  # arrows grid
+    assert QLearning.load(path).num_timesteps == 3000
+
+
+def test_train_sarsa_on_the_hallway() -> None:
+    result = CliRunner().invoke(main, [
+        "train", "sarsa", "--env", "rlcore/Hallway-v0", "--steps", "2000", "--gamma", "0.9",
+        "--learning-rate", "1", "--epsilon", "0.5", "--no-progress", "--eval-episodes", "2",
+    ])
+    assert result.exit_code == 0, result.output
+    assert "s0: right" in result.output and "V^pi(s0): 0 " in result.output
+
+
+def test_bad_options_give_clear_errors() -> None:
+    runner = CliRunner()
+    bad = runner.invoke(main, ["train", "q-learning", "--env", "FrozenLake-v1", "--steps", "10",
+                               "--learning-rate", "cosine:1"])
+    assert bad.exit_code != 0 and "unknown schedule 'cosine'" in bad.output
+    bad = runner.invoke(main, ["train", "q-learning", "--env", "CartPole-v1", "--steps", "10"])
+    assert bad.exit_code != 0 and "Discrete observation space" in bad.output
+    bad = runner.invoke(main, ["train", "q-learning", "--env", "FrozenLake-v1"])
+    assert bad.exit_code != 0 and "--steps or --episodes" in bad.output
