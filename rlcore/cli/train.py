@@ -21,7 +21,6 @@ import numpy as np
 
 from rlcore.cli.environments import env_model, format_policy, make_env, parse_env_kwargs
 from rlcore.evaluation import evaluate, optimality_gap
-from rlcore.model_based import DynaQ, ModelBasedAgent, PrioritizedSweeping
 from rlcore.tabular import ExpectedSarsa, QLearning, Sarsa, parse_schedule
 
 __all__ = ["TRAINERS", "Trainer", "train"]
@@ -74,46 +73,6 @@ TRAINERS: dict[str, Trainer] = {
     "q-learning": Trainer(_tabular(QLearning), TABULAR_OPTIONS, "Tabular Q-learning."),
     "sarsa": Trainer(_tabular(Sarsa), TABULAR_OPTIONS, "Tabular SARSA (on-policy)."),
     "expected-sarsa": Trainer(_tabular(ExpectedSarsa), TABULAR_OPTIONS, "Tabular expected SARSA."),
-    "model-based": Trainer(
-        lambda env, options, seed: ModelBasedAgent(
-            env, gamma=options["gamma"], epsilon=options["epsilon"], seed=seed
-        ),
-        TABULAR_OPTIONS[1:3],
-        "Model-based: re-plan on the estimated MDP by value iteration (epsilon-greedy).",
-    ),
-    "dyna-q": Trainer(_tabular(DynaQ), TABULAR_OPTIONS, "Dyna-Q: Q-learning plus model replay."),
-    "prioritized-sweeping": Trainer(
-        lambda env, options, seed: PrioritizedSweeping(
-            env, gamma=options["gamma"], epsilon=options["epsilon"], q_init=options["q_init"],
-            seed=seed,
-        ),
-        TABULAR_OPTIONS[1:],
-        "Prioritized sweeping: model backups ordered by their change.",
-    ),
-    "dqn": Trainer(
-        lambda env, options, seed: __import__("rlcore.deep", fromlist=["DQN"]).DQN(
-            env, architecture=options["architecture"], gamma=options["gamma"], seed=seed
-        ),
-        (
-            click.Option(["--architecture"], default="shared", show_default=True,
-                         type=click.Choice(["shared", "per_action", "per_state", "state_action"]),
-                         help="Q-network layout (Concept 37)."),
-            TABULAR_OPTIONS[2],
-        ),
-        "Deep Q-learning (DQN): replay window and target network (needs torch).",
-    ),
-    "fitted-q": Trainer(
-        lambda env, options, seed: __import__("rlcore.deep", fromlist=["FittedQ"]).FittedQ(
-            env, points_per_iteration=options["points_per_iteration"], gamma=options["gamma"],
-            epsilon=options["epsilon"], seed=seed,
-        ),
-        (
-            click.Option(["--points-per-iteration"], type=click.IntRange(min=1), default=1000,
-                         show_default=True, help="m: experiences gathered per fit."),
-            *TABULAR_OPTIONS[1:3],
-        ),
-        "Fitted Q-learning: gather m points with Q_old, fit Q_new from scratch (needs torch).",
-    ),
 }
 
 COMMON_OPTIONS = (
