@@ -73,6 +73,54 @@ TRAINERS: dict[str, Trainer] = {
     "q-learning": Trainer(_tabular(QLearning), TABULAR_OPTIONS, "Tabular Q-learning."),
     "sarsa": Trainer(_tabular(Sarsa), TABULAR_OPTIONS, "Tabular SARSA (on-policy)."),
     "expected-sarsa": Trainer(_tabular(ExpectedSarsa), TABULAR_OPTIONS, "Tabular expected SARSA."),
+    "finite-difference": Trainer(
+        lambda env, options, seed: __import__(
+            "rlcore.policy_search", fromlist=["FiniteDifference"]
+        ).FiniteDifference(
+            env, options["policy"], step_size=options["step_size"],
+            perturbation=options["perturbation"],
+            episodes_per_estimate=options["episodes_per_estimate"], central=options["central"],
+            gamma=options["gamma"], seed=seed,
+        ),
+        (
+            click.Option(["--policy"], default="auto", show_default=True,
+                         type=click.Choice(["auto", "tabular_softmax", "linear_softmax",
+                                            "linear_gaussian", "mlp_softmax"]),
+                         help="P(a | s; theta); auto: linear softmax, tabular or Gaussian."),
+            click.Option(["--step-size"], type=float, default=0.1, show_default=True,
+                         help="eta of theta <- theta + eta grad R."),
+            click.Option(["--perturbation"], type=float, default=0.1, show_default=True,
+                         help="epsilon of Key Equation 48 (> 0)."),
+            click.Option(["--episodes-per-estimate"], type=click.IntRange(min=1), default=2,
+                         show_default=True, help="Episodes averaged for each return."),
+            click.Option(["--central/--forward"], default=False, show_default=True,
+                         help="Central or forward differences."),
+            TABULAR_OPTIONS[2],
+        ),
+        "Finite-difference policy gradient ascent (Key Equation 48).",
+    ),
+    "reinforce": Trainer(
+        lambda env, options, seed: __import__(
+            "rlcore.policy_search", fromlist=["Reinforce"]
+        ).Reinforce(
+            env, options["policy"], learning_rate=options["learning_rate"],
+            baseline=False if options["baseline"] == "none" else options["baseline"],
+            gamma=options["gamma"], seed=seed,
+        ),
+        (
+            click.Option(["--policy"], default="auto", show_default=True,
+                         type=click.Choice(["auto", "tabular_softmax", "linear_softmax",
+                                            "linear_gaussian", "mlp_softmax"]),
+                         help="P(a | s; theta); auto: MLP softmax (torch), tabular or Gaussian."),
+            click.Option(["--learning-rate"], type=float, default=0.01, show_default=True,
+                         help="Adam's step size."),
+            click.Option(["--baseline"], default="running_mean", show_default=True,
+                         type=click.Choice(["running_mean", "learned", "none"]),
+                         help="The baseline subtracted from the reward-to-go."),
+            TABULAR_OPTIONS[2],
+        ),
+        "REINFORCE: likelihood-ratio policy gradient with reward-to-go and a baseline.",
+    ),
 }
 
 COMMON_OPTIONS = (
