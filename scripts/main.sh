@@ -1,10 +1,8 @@
 #!/usr/bin/env bash
-# The main job: set up the project's virtual environment and run rlcore's built-in suite.
+# The main job: set up the project's virtual environment and run rlcore's built-in experiment
+# suite (the chapter's story in one run, on local processes and SQLite), then print where the
+# results store and the report are. Extra arguments go to `rlcore experiment`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/venv.sh "dev,deep,ray"
-for env_id in rlcore/Hallway-v0 FrozenLake-v1 "FrozenLake-v1 --env-kwarg map_name=8x8" CliffWalking-v1; do
-  # shellcheck disable=SC2086
-  .venv/bin/rlcore solve $env_id
-  echo
-done
+exec .venv/bin/rlcore experiment "$@"

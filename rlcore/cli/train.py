@@ -21,6 +21,7 @@ import numpy as np
 
 from rlcore.cli.environments import env_model, format_policy, make_env, parse_env_kwargs
 from rlcore.evaluation import evaluate, optimality_gap
+from rlcore.model_based import DynaQ, ModelBasedAgent, PrioritizedSweeping
 from rlcore.tabular import ExpectedSarsa, QLearning, Sarsa, parse_schedule
 
 __all__ = ["TRAINERS", "Trainer", "train"]
@@ -73,6 +74,22 @@ TRAINERS: dict[str, Trainer] = {
     "q-learning": Trainer(_tabular(QLearning), TABULAR_OPTIONS, "Tabular Q-learning."),
     "sarsa": Trainer(_tabular(Sarsa), TABULAR_OPTIONS, "Tabular SARSA (on-policy)."),
     "expected-sarsa": Trainer(_tabular(ExpectedSarsa), TABULAR_OPTIONS, "Tabular expected SARSA."),
+    "model-based": Trainer(
+        lambda env, options, seed: ModelBasedAgent(
+            env, gamma=options["gamma"], epsilon=options["epsilon"], seed=seed
+        ),
+        TABULAR_OPTIONS[1:3],
+        "Model-based: re-plan on the estimated MDP by value iteration (epsilon-greedy).",
+    ),
+    "dyna-q": Trainer(_tabular(DynaQ), TABULAR_OPTIONS, "Dyna-Q: Q-learning plus model replay."),
+    "prioritized-sweeping": Trainer(
+        lambda env, options, seed: PrioritizedSweeping(
+            env, gamma=options["gamma"], epsilon=options["epsilon"], q_init=options["q_init"],
+            seed=seed,
+        ),
+        TABULAR_OPTIONS[1:],
+        "Prioritized sweeping: model backups ordered by their change.",
+    ),
     "finite-difference": Trainer(
         lambda env, options, seed: __import__(
             "rlcore.policy_search", fromlist=["FiniteDifference"]

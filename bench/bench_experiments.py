@@ -1,0 +1,116 @@
+"""Experiment runner benchmark: store overhead per logged metric, and process-backend speed-up.
+
+    python bench/bench_experiments.py            # the full run (about a minute)
+    python bench/bench_experiments.py --quick    # a smoke run (seconds)
+
+1. Rows per second logged through :class:`rlcore.evaluation.store.MetricWriter` (SQLite in
+   WAL mode, one transaction per batch) for several batch sizes, against a plain
+   ``csv.writer`` writing the same rows to a file, and against one SQLite transaction per row.
+2. Wall time of a grid of 20 tabular runs (Q-learning on FrozenLake) on the serial and the
+   process backend (one worker per core), and the speed-up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from common import print_table
+
+from rlcore.evaluation.experiment_file import parse_experiment
+from rlcore.evaluation.runner import run_experiment
+from rlcore.evaluation.store import ResultsStore
+
+GRID = """
+[experiment]
+name = "bench"
+seeds = {seeds}
+
+[[grid]]
+name = "lake"
+env = {{ id = "FrozenLake-v1" }}
+budget = {{ steps = {steps} }}
+measure = {{ eval_every = {every}, eval_episodes = 10 }}
+[[grid.learner]]
+name = "q-learning"
+learning_rate = [0.1, 0.5]
+"""
+
+
+def sqlite_rate(folder: Path, rows: int, batch_size: int) -> float:
+    """Rows per second through MetricWriter with ``batch_size`` rows per transaction."""
+    store = ResultsStore(folder / f"batch{batch_size}.sqlite")
+    experiment = store.add_experiment("bench", "")
+    run = store.add_runs(experiment, [("r", "q-learning", "env", 0, "{}")])["r"]
+    writer = store.writer(run, batch_size=batch_size)
+    start = time.perf_counter()
+    for index in range(rows):
+        writer.log("eval/gap", 0.5, step=index, episode=index)
+    writer.finish()
+    elapsed = time.perf_counter() - start
+    store.close()
+    return rows / elapsed
+
+
+def csv_rate(folder: Path, rows: int) -> float:
+    """Rows per second of a plain csv.writer (flushed and closed at the end)."""
+    start = time.perf_counter()
+    with open(folder / "metrics.csv", "w", newline="") as handle:
+        writer = csv.writer(handle)
+        for index in range(rows):
+            writer.writerow((1, index, index, "eval/gap", 0.5))
+    return rows / (time.perf_counter() - start)
+
+
+def store_table(rows: int) -> None:
+    with tempfile.TemporaryDirectory() as name:
+        folder = Path(name)
+        baseline = csv_rate(folder, rows)
+        table = [("csv.writer", rows, baseline, 1.0)]
+        for batch in (1, 100, 1000, 10_000):
+            count = min(rows, 2000) if batch == 1 else rows
+            rate = sqlite_rate(folder, count, batch)
+            table.append((f"SQLite, batch {batch}", count, rate, rate / baseline))
+    print("\nStore overhead per logged metric")
+    print_table(["writer", "rows", "rows/s", "vs csv"], table)
+    per_row = 1e6 / table[3][2]
+    print(f"(batch 1000: {per_row:.2f} microseconds per logged metric)")
+
+
+def backend_table(steps: int, every: int) -> None:
+    experiment = parse_experiment(GRID.format(seeds=10, steps=steps, every=every))
+    times = {}
+    with tempfile.TemporaryDirectory() as name:
+        for backend in ("serial", "process"):
+            result = run_experiment(experiment, Path(name) / backend, backend=backend,
+                                    progress=False)
+            assert result.complete, result
+            times[backend] = result.seconds
+    cores = os.cpu_count() or 1
+    print(f"\n20 tabular runs (Q-learning, FrozenLake, {steps} steps each), {cores} cores")
+    print_table(["backend", "seconds", "speed-up"],
+                [("serial", times["serial"], 1.0),
+                 (f"process ({cores} workers)", times["process"],
+                  times["serial"] / times["process"])])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="a short smoke run")
+    args = parser.parse_args()
+    store_table(20_000 if args.quick else 200_000)
+    if args.quick:
+        backend_table(steps=2_000, every=500)
+    else:
+        backend_table(steps=20_000, every=1_000)
+
+
+if __name__ == "__main__":
+    main()

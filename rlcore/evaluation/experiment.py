@@ -1,0 +1,204 @@
+"""The experiment's data: environments, budgets, measurements, grids and runs.
+
+An experiment file (:mod:`rlcore.evaluation.experiment_file`) becomes an
+:class:`Experiment` of :class:`GridSpec` s; :func:`expand_runs` turns it into
+:class:`RunSpec` s, one per grid cell and seed, each JSON-able for the store and workers.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+from rlcore.evaluation.registry import config_dict, learner_spec
+from rlcore.seeding import spawn_seeds
+
+__all__ = [
+    "BANDIT_KINDS",
+    "Budget",
+    "EnvSpec",
+    "Experiment",
+    "ExperimentError",
+    "GridSpec",
+    "LearnerEntry",
+    "Measure",
+    "RunSpec",
+    "expand_runs",
+]
+
+BANDIT_KINDS = ("bernoulli", "gaussian")
+
+
+class ExperimentError(ValueError):
+    """An invalid experiment file; the message names the file, the key and the value."""
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    """One environment of a grid: a Gymnasium id with kwargs, or a bandit problem."""
+
+    label: str
+    """Short name used in run keys and figure names."""
+    id: str | None = None
+    """Gymnasium id (rlcore's ids are registered), or None for a bandit."""
+    bandit: str | None = None
+    """Bandit family (``"bernoulli"`` or ``"gaussian"``), or None for an MDP env."""
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments of ``gymnasium.make`` or of the bandit's constructor."""
+
+    @property
+    def kind(self) -> str:
+        """``"bandit"`` or ``"mdp"``."""
+        return "bandit" if self.bandit is not None else "mdp"
+
+
+@dataclass(frozen=True)
+class Budget:
+    """How long each run learns: steps or episodes (MDPs), rounds (bandits)."""
+
+    unit: str
+    """``"steps"``, ``"episodes"`` or ``"rounds"``."""
+    amount: int
+    """How many."""
+
+
+@dataclass(frozen=True)
+class Measure:
+    """What to record while learning."""
+
+    eval_every: int
+    """Measure every this many budget units (steps, episodes or rounds)."""
+    eval_episodes: int = 10
+    """Greedy Monte Carlo episodes per measurement (0: none)."""
+    eval_max_steps: int = 1000
+    """Cap on the length of one evaluation episode."""
+    exact: bool = True
+    """Exact gap and ||Q - Q*|| where the model is known."""
+    epsilon: float = 0.01
+    """A policy is epsilon-optimal when its exact gap is at most this."""
+    success_return: float | None = None
+    """An episode whose return reaches this is a success (e.g. a trip to the hallway's end)."""
+
+
+@dataclass(frozen=True)
+class LearnerEntry:
+    """One learner of a grid after expanding its sweeps: a registry name and a config."""
+
+    name: str
+    """Registry name."""
+    label: str
+    """Name with the swept values, e.g. ``q-learning[learning_rate=0.5]``."""
+    config: Any
+    """The frozen config dataclass."""
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """One ``[[grid]]`` table: environments x learners, with a budget and measurements."""
+
+    name: str
+    envs: tuple[EnvSpec, ...]
+    learners: tuple[LearnerEntry, ...]
+    budget: Budget | None
+    measure: Measure
+    seeds: int
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A validated experiment file."""
+
+    name: str
+    seed: int
+    grids: tuple[GridSpec, ...]
+    source: str
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run: a cell of a grid and one seed. Everything a worker needs, JSON-able."""
+
+    key: str
+    grid: str
+    env: EnvSpec
+    learner: str
+    label: str
+    config: Any
+    seed_index: int
+    seed: int
+    budget: Budget | None
+    measure: Measure
+
+    def to_json(self) -> str:
+        """The run as JSON (stored in the runs table, read back by workers)."""
+        data = {
+            "key": self.key,
+            "grid": self.grid,
+            "env": config_dict(self.env),
+            "learner": self.learner,
+            "label": self.label,
+            "config": config_dict(self.config),
+            "seed_index": self.seed_index,
+            "seed": self.seed,
+            "budget": None if self.budget is None else config_dict(self.budget),
+            "measure": config_dict(self.measure),
+        }
+        return json.dumps(data, sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> RunSpec:
+        """Rebuild a run from :meth:`to_json`."""
+        data = json.loads(text)
+        config = learner_spec(data["learner"]).config_type(**data["config"])
+        budget = None if data["budget"] is None else Budget(**data["budget"])
+        return cls(
+            data["key"],
+            data["grid"],
+            EnvSpec(**data["env"]),
+            data["learner"],
+            data["label"],
+            config,
+            data["seed_index"],
+            data["seed"],
+            budget,
+            Measure(**data["measure"]),
+        )
+
+
+def expand_runs(experiment: Experiment) -> list[RunSpec]:
+    """Every run of the experiment: grid x env x learner cell x seed, in file order.
+
+    The i-th seed of every cell is ``spawn_seeds(experiment.seed, n)[i]``: it depends on the
+    root seed and i only, never on the order or the place the runs execute.
+    """
+    runs = []
+    for grid in experiment.grids:
+        seeds = spawn_seeds(experiment.seed, grid.seeds)
+        for env, entry in itertools.product(grid.envs, grid.learners):
+            for index, seed in enumerate(seeds):
+                key = f"{grid.name}/{env.label}/{entry.label}/{index}"
+                runs.append(
+                    RunSpec(
+                        key,
+                        grid.name,
+                        env,
+                        entry.name,
+                        entry.label,
+                        entry.config,
+                        index,
+                        seed,
+                        grid.budget,
+                        grid.measure,
+                    )
+                )
+    keys = [run.key for run in runs]
+    if len(set(keys)) != len(keys):
+        duplicate = next(key for key in keys if keys.count(key) > 1)
+        raise ExperimentError(
+            f"{experiment.source}: two runs share the key {duplicate!r}; "
+            "give the learners or envs distinct labels"
+        )
+    return runs

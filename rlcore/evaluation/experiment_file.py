@@ -1,0 +1,322 @@
+"""Experiment files: a TOML grid of learners x environments x seeds, validated up front.
+
+The format (read with :mod:`tomllib`; no code, no eval)::
+
+    [experiment]
+    name = "frozenlake"       # names the run folder
+    seed = 0                  # root seed: every run's seed is spawned from it
+    seeds = 5                 # seeds per cell
+
+    [[grid]]
+    name = "q-vs-model"
+    env = { id = "FrozenLake-v1", kwargs = { is_slippery = true } }
+    budget = { steps = 20000 }                 # or episodes = N; bandits: rounds = N
+    measure = { eval_every = 1000, eval_episodes = 20, exact = true, epsilon = 0.01 }
+
+    [[grid.learner]]
+    name = "q-learning"                        # a row of rlcore.evaluation.registry.LEARNERS
+    learning_rate = [0.1, 0.5]                 # a list sweeps: one cell per value
+
+``env`` may be one table or an array of tables; a bandit problem is
+``{ bandit = "bernoulli", means = [0.1, 0.5, 0.9] }`` (or ``"gaussian"`` with ``std``).
+Every error names the file, the key and the bad value.
+
+>>> text = '''
+... [experiment]
+... name = "tiny"
+... seeds = 2
+... [[grid]]
+... env = { id = "rlcore/Hallway-v0" }
+... budget = { episodes = 5 }
+... [[grid.learner]]
+... name = "q-learning"
+... learning_rate = [0.5, 1.0]
+... '''
+>>> from rlcore.evaluation.experiment import expand_runs
+>>> experiment = parse_experiment(text, source="tiny.toml")
+>>> runs = expand_runs(experiment)
+>>> len(runs), runs[0].key
+(4, 'grid0/rlcore-Hallway-v0/q-learning[learning_rate=0.5]/0')
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import re
+import sys
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+from rlcore.evaluation.experiment import (
+    BANDIT_KINDS,
+    Budget,
+    EnvSpec,
+    Experiment,
+    ExperimentError,
+    GridSpec,
+    LearnerEntry,
+    Measure,
+)
+from rlcore.evaluation.registry import LearnerSpec, learner_spec
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+__all__ = ["builtin_suite", "builtin_suite_text", "load_experiment", "parse_experiment"]
+
+
+# -- validation helpers ------------------------------------------------------------------
+class _Checker:
+    """Raises ExperimentError naming the file and the key."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, key: str, problem: str, value: Any) -> ExperimentError:
+        return ExperimentError(f"{self.source}: {key}: {problem}; got {value!r}")
+
+    def table(self, value: Any, key: str) -> dict[str, Any]:
+        if not isinstance(value, dict):
+            raise self.fail(key, "must be a table", value)
+        return value
+
+    def only(self, table: dict[str, Any], key: str, allowed: tuple[str, ...]) -> None:
+        for name in table:
+            if name not in allowed:
+                problem = f"unknown key {name!r} (allowed: {', '.join(allowed)})"
+                raise self.fail(f"{key}.{name}" if key else name, problem, table[name])
+
+    def integer(self, value: Any, key: str, minimum: int) -> int:
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+            raise self.fail(key, f"must be an integer >= {minimum}", value)
+        return value
+
+    def number(self, value: Any, key: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(key, "must be a number", value)
+        return float(value)
+
+    def text(self, value: Any, key: str) -> str:
+        if not isinstance(value, str) or not value:
+            raise self.fail(key, "must be a non-empty string", value)
+        return value
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._=\[\],-]+", "-", text).strip("-")
+
+
+def _env(check: _Checker, value: Any, key: str) -> EnvSpec:
+    table = check.table(value, key)
+    if ("id" in table) == ("bandit" in table):
+        raise check.fail(key, "needs exactly one of 'id' (Gymnasium) or 'bandit'", table)
+    if "id" in table:
+        check.only(table, key, ("id", "kwargs", "label"))
+        env_id = check.text(table["id"], f"{key}.id")
+        make_kwargs = check.table(table.get("kwargs", {}), f"{key}.kwargs")
+        label = check.text(table.get("label", _slug(env_id)), f"{key}.label")
+        return EnvSpec(label, id=env_id, kwargs=dict(make_kwargs))
+    check.only(table, key, ("bandit", "means", "std", "label"))
+    family = table["bandit"]
+    if family not in BANDIT_KINDS:
+        raise check.fail(f"{key}.bandit", f"must be one of {BANDIT_KINDS}", family)
+    means = table.get("means")
+    if not isinstance(means, list) or len(means) < 2:
+        raise check.fail(f"{key}.means", "must be a list of at least two numbers", means)
+    means = [check.number(mean, f"{key}.means") for mean in means]
+    if family == "bernoulli" and not all(0.0 <= mean <= 1.0 for mean in means):
+        raise check.fail(f"{key}.means", "Bernoulli means must lie in [0, 1]", means)
+    kwargs: dict[str, Any] = {"means": means}
+    if "std" in table:
+        if family != "gaussian":
+            raise check.fail(f"{key}.std", "only a gaussian bandit has a std", table["std"])
+        kwargs["std"] = check.number(table["std"], f"{key}.std")
+    label = check.text(table.get("label", family), f"{key}.label")
+    return EnvSpec(label, bandit=family, kwargs=kwargs)
+
+
+def _budget(check: _Checker, value: Any, key: str) -> Budget:
+    table = check.table(value, key)
+    check.only(table, key, ("steps", "episodes", "rounds"))
+    if len(table) != 1:
+        raise check.fail(key, "needs exactly one of steps, episodes or rounds", table)
+    ((unit, amount),) = table.items()
+    return Budget(unit, check.integer(amount, f"{key}.{unit}", 1))
+
+
+def _measure(check: _Checker, value: Any, key: str, budget: Budget | None) -> Measure:
+    table = check.table(value, key)
+    names = tuple(item.name for item in fields(Measure))
+    check.only(table, key, names)
+    default_every = max(1, budget.amount // 20) if budget is not None else 1
+    every = check.integer(table.get("eval_every", default_every), f"{key}.eval_every", 1)
+    episodes = check.integer(table.get("eval_episodes", 10), f"{key}.eval_episodes", 0)
+    max_steps = check.integer(table.get("eval_max_steps", 1000), f"{key}.eval_max_steps", 1)
+    exact = table.get("exact", True)
+    if not isinstance(exact, bool):
+        raise check.fail(f"{key}.exact", "must be true or false", exact)
+    epsilon = check.number(table.get("epsilon", 0.01), f"{key}.epsilon")
+    if epsilon < 0:
+        raise check.fail(f"{key}.epsilon", "must be >= 0", epsilon)
+    success = table.get("success_return")
+    if success is not None:
+        success = check.number(success, f"{key}.success_return")
+    return Measure(every, episodes, max_steps, exact, epsilon, success)
+
+
+def _type_accepts(annotation: str, value: Any) -> bool:
+    accepted = {part.strip() for part in str(annotation).split("|")}
+    if isinstance(value, bool):
+        return "bool" in accepted
+    if isinstance(value, int):
+        return bool(accepted & {"int", "float"})
+    if isinstance(value, float):
+        return "float" in accepted
+    if isinstance(value, str):
+        return "str" in accepted
+    if isinstance(value, list):
+        return any(name.startswith(("list", "tuple")) for name in accepted)
+    return False
+
+
+def _is_sweep(annotation: str, value: Any) -> bool:
+    if not isinstance(value, list):
+        return False
+    takes_lists = any(p.strip().startswith(("list", "tuple")) for p in str(annotation).split("|"))
+    return not takes_lists or (bool(value) and all(isinstance(item, list) for item in value))
+
+
+def _format_value(value: Any) -> str:
+    return json.dumps(value) if isinstance(value, list) else f"{value}"
+
+
+def _learners(check: _Checker, value: Any, key: str, env_kinds: set[str]) -> list[LearnerEntry]:
+    if isinstance(value, dict):
+        value = [value]
+    if not isinstance(value, list) or not value:
+        raise check.fail(key, "must be one or more [[grid.learner]] tables", value)
+    entries: list[LearnerEntry] = []
+    for index, item in enumerate(value):
+        entries.extend(_learner(check, item, f"{key}[{index}]", env_kinds))
+    return entries
+
+
+def _learner(check: _Checker, value: Any, key: str, env_kinds: set[str]) -> list[LearnerEntry]:
+    table = dict(check.table(value, key))
+    name = check.text(table.pop("name", None), f"{key}.name")
+    try:
+        spec: LearnerSpec = learner_spec(name)
+    except ValueError as error:
+        raise check.fail(f"{key}.name", str(error).split(";")[1].strip(), name) from None
+    wanted = "bandit" if spec.kind == "bandit" else "mdp"
+    if env_kinds != {wanted}:
+        raise check.fail(f"{key}.name", f"{name!r} needs {wanted} environments only", name)
+    label = check.text(table.pop("label", name), f"{key}.label")
+    types = {item.name: str(item.type) for item in fields(spec.config_type)}
+    check.only(table, key, tuple(types))
+    axes: list[list[tuple[str, Any]]] = []
+    for param, raw in table.items():
+        options = raw if _is_sweep(types[param], raw) else [raw]
+        if not options:
+            raise check.fail(f"{key}.{param}", "a sweep needs at least one value", raw)
+        for option in options:
+            if not _type_accepts(types[param], option):
+                raise check.fail(f"{key}.{param}", f"must be of type {types[param]}", option)
+        axes.append([(param, option) for option in options])
+    swept = [axis[0][0] for axis in axes if len(axis) > 1]
+    entries = []
+    for combination in itertools.product(*axes):
+        options = dict(combination)
+        try:
+            config = spec.config_type(**options)
+        except (TypeError, ValueError) as error:
+            problem = f"rejected by {spec.config_type.__name__}: {error}"
+            raise check.fail(key, problem, options) from None
+        suffix = ",".join(f"{p}={_format_value(options[p])}" for p in swept)
+        entries.append(LearnerEntry(name, f"{label}[{suffix}]" if suffix else label, config))
+    return entries
+
+
+def _grid(check: _Checker, value: Any, key: str, seeds: int) -> GridSpec:
+    table = check.table(value, key)
+    check.only(table, key, ("name", "env", "learner", "budget", "measure", "seeds"))
+    name = _slug(
+        check.text(table.get("name", key.replace("[", "").replace("]", "")), f"{key}.name")
+    )
+    raw_envs = table.get("env")
+    if isinstance(raw_envs, dict):
+        raw_envs = [raw_envs]
+    if not isinstance(raw_envs, list) or not raw_envs:
+        raise check.fail(f"{key}.env", "must be a table or a non-empty array of tables", raw_envs)
+    envs = tuple(_env(check, item, f"{key}.env[{i}]") for i, item in enumerate(raw_envs))
+    kinds = {env.kind for env in envs}
+    learners = _learners(check, table.get("learner"), f"{key}.learner", kinds)
+    needs_budget = any(learner_spec(entry.name).kind != "solver" for entry in learners)
+    budget = _budget(check, table["budget"], f"{key}.budget") if "budget" in table else None
+    if needs_budget and budget is None:
+        raise check.fail(
+            f"{key}.budget", "is required for learners (steps, episodes, rounds)", None
+        )
+    if budget is not None and (budget.unit == "rounds") != (kinds == {"bandit"}):
+        problem = "bandits take rounds; MDP learners take steps or episodes"
+        raise check.fail(f"{key}.budget.{budget.unit}", problem, budget.amount)
+    measure = _measure(check, table.get("measure", {}), f"{key}.measure", budget)
+    grid_seeds = check.integer(table.get("seeds", seeds), f"{key}.seeds", 1)
+    return GridSpec(name, envs, tuple(learners), budget, measure, grid_seeds)
+
+
+def parse_experiment(text: str, *, source: str = "<string>") -> Experiment:
+    """Parse and validate an experiment from TOML text; ``source`` names it in errors."""
+    check = _Checker(source)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise ExperimentError(f"{source}: not valid TOML: {error}") from None
+    check.only(data, "", ("experiment", "grid"))
+    header = check.table(data.get("experiment", {}), "experiment")
+    check.only(header, "experiment", ("name", "seed", "seeds", "description"))
+    name = _slug(
+        check.text(header.get("name", Path(source).stem or "experiment"), "experiment.name")
+    )
+    seed = check.integer(header.get("seed", 0), "experiment.seed", 0)
+    seeds = check.integer(header.get("seeds", 3), "experiment.seeds", 1)
+    description = header.get("description", "")
+    if not isinstance(description, str):
+        raise check.fail("experiment.description", "must be a string", description)
+    raw_grids = data.get("grid")
+    if not isinstance(raw_grids, list) or not raw_grids:
+        raise check.fail("grid", "needs at least one [[grid]] table", raw_grids)
+    grids = tuple(_grid(check, item, f"grid[{i}]", seeds) for i, item in enumerate(raw_grids))
+    names = [grid.name for grid in grids]
+    duplicated = sorted({n for n in names if names.count(n) > 1})
+    if duplicated:
+        raise check.fail("grid.name", "grid names must be unique", duplicated[0])
+    return Experiment(name, seed, grids, source, description)
+
+
+def load_experiment(path: str | Path) -> Experiment:
+    """Read and validate an experiment file."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as error:
+        raise ExperimentError(f"{path}: cannot read the experiment file: {error}") from None
+    return parse_experiment(text, source=str(path))
+
+
+def builtin_suite_text() -> str:
+    """The TOML text of the built-in suite, ``rlcore/experiments/builtin.toml``."""
+    from importlib import resources
+
+    return (
+        resources.files("rlcore").joinpath("experiments/builtin.toml").read_text(encoding="utf-8")
+    )
+
+
+def builtin_suite() -> Experiment:
+    """The built-in suite that ``rlcore experiment`` runs when given no file."""
+    return parse_experiment(builtin_suite_text(), source="rlcore/experiments/builtin.toml")

@@ -1,0 +1,263 @@
+"""Executing one run of an experiment: an exact solve, a learner of an MDP, or a bandit agent.
+
+:func:`execute_run` is the unit every backend calls (in the same process, in a spawned
+worker, or on a Ray worker): it opens its own connection to the results store, rebuilds the
+run from its JSON, runs it, and records what it measured. Everything depends on the run's
+seed only, so a run gives the same metrics wherever it executes.
+
+Learners are consumed through the protocols only (``learn``, ``predict``,
+``episode_returns``, ``episode_lengths``): a run learns in chunks of ``measure.eval_every``
+budget units and measures between chunks. Exact diagnostics
+(:class:`~rlcore.evaluation.diagnostics.ExactDiagnostics`) are added when the environment's
+model is known; greedy Monte Carlo returns always.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import rlcore.envs  # noqa: F401  (registers the rlcore/ ids)
+from rlcore.envs import action_arrows, grid_shape
+from rlcore.evaluation.diagnostics import GAP, POLICY_VALUE, VALUE_ERROR, ExactDiagnostics, model_of
+from rlcore.evaluation.experiment import EnvSpec, RunSpec
+from rlcore.evaluation.monte_carlo import evaluate
+from rlcore.evaluation.registry import learner_spec
+from rlcore.evaluation.store import MetricWriter, ResultsStore
+from rlcore.mdp import TabularMDP
+from rlcore.seeding import spawn_seeds
+
+__all__ = [
+    "EPISODE_LENGTH",
+    "EPISODE_RETURN",
+    "EPISODE_TIME",
+    "GREEDY_RETURN",
+    "REGRET",
+    "execute_run",
+    "known_model",
+    "make_environment",
+]
+
+GREEDY_RETURN = "eval/greedy_return"
+EPISODE_RETURN = "rollout/episode_return"
+EPISODE_LENGTH = "rollout/episode_length"
+EPISODE_TIME = "rollout/episode_time"
+REGRET = "bandit/regret"
+
+
+def make_environment(spec: EnvSpec, *, seed: int = 0) -> Any:
+    """The environment of ``spec``: ``gymnasium.make`` of its id, or the bandit problem."""
+    if spec.bandit is not None:
+        from rlcore.envs import bandits
+
+        family = bandits.BernoulliBandit if spec.bandit == "bernoulli" else bandits.GaussianBandit
+        return family(**spec.kwargs, seed=seed)
+    return gym.make(str(spec.id), **spec.kwargs)
+
+
+def known_model(env: Any) -> TabularMDP | None:
+    """The env's exact model when it has one (rlcore envs, toy text), else None."""
+    try:
+        return model_of(env)
+    except (ValueError, TypeError, AttributeError):
+        return None
+
+
+def execute_run(store_path: str, run_id: int, spec_json: str) -> str:
+    """Run one run and record it in the store at ``store_path``; return its final status.
+
+    Exceptions mark the run failed (with the error) and are not re-raised, except
+    KeyboardInterrupt and SystemExit, which mark it failed and propagate.
+    """
+    spec = RunSpec.from_json(spec_json)
+    store = ResultsStore(store_path)
+    try:
+        with store.writer(run_id) as writer:
+            kind = learner_spec(spec.learner).kind
+            if kind == "solver":
+                result = _solve(spec, writer)
+            elif kind == "bandit":
+                result = _play_bandit(spec, writer)
+            else:
+                result = _learn(spec, writer)
+            writer.finish(result)
+        return "finished"
+    except Exception:
+        return "failed"
+    finally:
+        store.close()
+
+
+# -- exact solvers ----------------------------------------------------------------------
+def _solve(spec: RunSpec, writer: MetricWriter) -> dict[str, Any]:
+    env = make_environment(spec.env)
+    mdp = known_model(env)
+    if mdp is None:
+        raise ValueError(f"{spec.env.id!r} has no known model to solve")
+    if spec.config.gamma is not None:
+        mdp = mdp.with_gamma(spec.config.gamma)
+    solver = learner_spec(spec.learner).factory(env, spec.config, spec.seed)
+    started = time.perf_counter()
+    solution = (
+        solver(mdp, tol=spec.config.tol) if spec.learner == "value-iteration" else solver(mdp)
+    )
+    elapsed = time.perf_counter() - started
+    start_value = float(mdp.initial @ solution.values)
+    writer.log("solve/iterations", solution.iterations, step=0)
+    writer.log("solve/optimal_value", start_value, step=0)
+    writer.log("solve/seconds", elapsed, step=0)
+    writer.log("solve/converged", float(solution.converged), step=0)
+    return {
+        **_grid_result(env, mdp, solution.values, solution.policy),
+        "optimal_values": solution.values.tolist(),
+        "optimal_policy": solution.policy.tolist(),
+        "gamma": mdp.gamma,
+    }
+
+
+def _grid_result(env: Any, mdp: TabularMDP, values: Any, policy: Any) -> dict[str, Any]:
+    shape = grid_shape(env)
+    if shape is not None and shape[0] * shape[1] != mdp.num_states:
+        shape = None
+    return {
+        "values": np.asarray(values, dtype=float).tolist(),
+        "policy": np.asarray(policy, dtype=int).tolist(),
+        "terminal": mdp.terminal.tolist(),
+        "grid_shape": list(shape) if shape is not None else None,
+        "arrows": list(action_arrows(env) or []) or None,
+    }
+
+
+# -- learners of an MDP ------------------------------------------------------------------
+class _Measurements:
+    """Everything measured between chunks: greedy returns, exact metrics, the episodes."""
+
+    def __init__(self, spec: RunSpec, env: Any, writer: MetricWriter, eval_seed: int) -> None:
+        self.spec, self.writer, self.eval_seed = spec, writer, eval_seed
+        self.eval_env = make_environment(spec.env) if spec.measure.eval_episodes else None
+        self.model = known_model(env) if spec.measure.exact else None
+        self.diagnostics = (
+            ExactDiagnostics(
+                self.model, every=spec.measure.eval_every, epsilon=spec.measure.epsilon
+            )
+            if self.model is not None
+            else None
+        )
+        self.episodes_logged = 0
+        self.steps_logged = 0
+        self.started = time.perf_counter()
+
+    def episodes(self, learner: Any) -> int:
+        """Log the episodes finished since the last call; return the steps taken so far."""
+        returns, lengths = learner.episode_returns, learner.episode_lengths
+        elapsed = time.perf_counter() - self.started
+        for index in range(self.episodes_logged, len(returns)):
+            self.steps_logged += int(lengths[index])
+            step = self.steps_logged
+            self.writer.log(EPISODE_RETURN, returns[index], step=step, episode=index)
+            self.writer.log(EPISODE_LENGTH, lengths[index], step=step, episode=index)
+            self.writer.log(EPISODE_TIME, elapsed, step=step, episode=index)
+        self.episodes_logged = len(returns)
+        return int(getattr(learner, "num_timesteps", self.steps_logged))
+
+    def measure(self, learner: Any, step: int) -> None:
+        """Greedy Monte Carlo return, and the exact gap and ||Q - Q*|| where known."""
+        episode = self.episodes_logged
+        if self.eval_env is not None:
+            result = evaluate(
+                learner,
+                self.eval_env,
+                episodes=self.spec.measure.eval_episodes,
+                seed=self.eval_seed,
+                max_episode_steps=self.spec.measure.eval_max_steps,
+            )
+            self.writer.log(GREEDY_RETURN, result.mean_return, step=step, episode=episode)
+        if self.diagnostics is not None:
+            self.diagnostics(learner)
+            history = self.diagnostics.history
+            for name in (GAP, POLICY_VALUE, VALUE_ERROR):
+                if history[name] and np.isfinite(history[name][-1]):
+                    self.writer.log(name, history[name][-1], step=step, episode=episode)
+
+    def result(self, learner: Any) -> dict[str, Any]:
+        """Final values and policy for heatmaps (known models only)."""
+        if self.diagnostics is None or self.model is None:
+            return {}
+        reference = self.diagnostics.reference(learner)
+        policy = (
+            np.asarray(learner.policy())
+            if callable(getattr(learner, "policy", None))
+            else np.array([learner.predict(s) for s in range(self.model.num_states)])
+        )
+        table = getattr(learner, "q_values", None)
+        values = (
+            np.max(table, axis=1)
+            if isinstance(table, np.ndarray)
+            else np.full(self.model.num_states, np.nan)
+        )
+        return {
+            **_grid_result(
+                self.eval_env or make_environment(self.spec.env), self.model, values, policy
+            ),
+            "optimal_values": reference.solution.values.tolist(),
+            "optimal_policy": reference.solution.policy.tolist(),
+            "first_epsilon_optimal_step": self.diagnostics.first_epsilon_optimal_step,
+        }
+
+
+def _learn(spec: RunSpec, writer: MetricWriter) -> dict[str, Any]:
+    assert spec.budget is not None
+    learner_seed, eval_seed = spawn_seeds(spec.seed, 2)
+    env = make_environment(spec.env)
+    learner = learner_spec(spec.learner).factory(env, spec.config, learner_seed)
+    measurements = _Measurements(spec, env, writer, eval_seed)
+    unit, amount, every = spec.budget.unit, spec.budget.amount, spec.measure.eval_every
+    measurements.measure(learner, 0)
+    done = 0
+    while done < amount:
+        chunk = min(every, amount - done)
+        if unit == "steps":
+            learner.learn(total_steps=chunk)
+        else:
+            learner.learn(episodes=chunk)
+        done += chunk
+        step = measurements.episodes(learner)
+        measurements.measure(learner, step)
+    return measurements.result(learner)
+
+
+# -- bandits ----------------------------------------------------------------------------
+def _play_bandit(spec: RunSpec, writer: MetricWriter) -> dict[str, Any]:
+    from rlcore.bandits import lai_robbins_bound, run_bandit
+
+    assert spec.budget is not None
+    agent_seed, env_seed = spawn_seeds(spec.seed, 2)
+    env = make_environment(spec.env, seed=env_seed)
+    agent = learner_spec(spec.learner).factory(env, spec.config, agent_seed)
+    horizon = spec.budget.amount
+    result = run_bandit(env, agent, horizon, seed=env_seed)
+    every = spec.measure.eval_every
+    rounds = sorted({*range(every, horizon + 1, every), horizon})
+    for turn in rounds:
+        writer.log(REGRET, float(result.regret[turn - 1]), step=turn)
+    rewards = np.cumsum(result.rewards)
+    for turn in rounds:
+        writer.log("bandit/average_reward", float(rewards[turn - 1] / turn), step=turn)
+    summary: dict[str, Any] = {
+        "means": list(spec.env.kwargs["means"]),
+        "final_regret": result.final_regret,
+    }
+    if spec.env.bandit == "bernoulli":
+        summary["lai_robbins"] = lai_robbins_bound(spec.env.kwargs["means"], horizon)
+    return summary
+
+
+def store_path_of(folder: str | Path) -> str:
+    """The results store inside an experiment folder."""
+    from rlcore.evaluation.store import STORE_NAME
+
+    return str(Path(folder) / STORE_NAME)

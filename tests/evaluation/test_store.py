@@ -1,0 +1,104 @@
+"""The SQLite results store: WAL, batched writes, failures, exports."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+import sqlite3
+
+import pytest
+
+from rlcore.evaluation.store import ResultsStore, export_tensorboard, package_versions
+
+
+def _store(tmp_path, runs=1):
+    store = ResultsStore(tmp_path / "results.sqlite")
+    experiment = store.add_experiment("demo", "[[grid]]")
+    rows = [(f"r/{i}", "q-learning", "hallway", i, json.dumps({"i": i})) for i in range(runs)]
+    return store, experiment, store.add_runs(experiment, rows)
+
+
+def test_wal_mode_tables_and_versions(tmp_path):
+    store, experiment, ids = _store(tmp_path)
+    assert store.connection.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+    tables = {row[0] for row in store.connection.execute("SELECT name FROM sqlite_master")}
+    assert {"experiments", "runs", "metrics"} <= tables
+    assert store.add_experiment("demo", "other") == experiment  # the same experiment again
+    with store.writer(ids["r/0"]) as writer:
+        writer.log("x", 1.0, step=1)
+    (run,) = store.runs()
+    assert run["status"] == "finished" and run["wall_time"] >= 0
+    assert run["versions"]["numpy"] and run["versions"]["gymnasium"]
+    assert set(package_versions()) >= {"rlcore", "numpy", "gymnasium", "torch"}
+
+
+def test_batches_are_visible_to_another_connection_only_when_flushed(tmp_path):
+    store, _, ids = _store(tmp_path)
+    reader = sqlite3.connect(str(store.path))
+    writer = store.writer(ids["r/0"], batch_size=3)
+    writer.log("x", 1.0, step=1)
+    writer.log("x", 2.0, step=2)
+    assert reader.execute("SELECT COUNT(*) FROM metrics").fetchone()[0] == 0
+    writer.log("x", 3.0, step=3)  # the batch is full: one transaction
+    assert reader.execute("SELECT COUNT(*) FROM metrics").fetchone()[0] == 3
+    writer.log("x", 4.0, step=4)
+    assert store.status(ids["r/0"]) == "running"
+    writer.finish({"values": [1.0]})
+    assert reader.execute("SELECT COUNT(*) FROM metrics").fetchone()[0] == 4
+    assert store.status(ids["r/0"]) == "finished"
+    assert store.runs()[0]["result"] == {"values": [1.0]}
+
+
+def test_an_exception_marks_the_run_failed_and_keeps_its_flushed_rows(tmp_path):
+    store, _, ids = _store(tmp_path)
+    with pytest.raises(RuntimeError), store.writer(ids["r/0"], batch_size=1) as writer:
+        writer.log("x", 1.0, step=1)
+        raise RuntimeError("boom")
+    assert store.status(ids["r/0"]) == "failed"
+    assert "boom" in store.runs()[0]["error"]
+    assert store.metric_rows(ids["r/0"], "x") == [(1, None, 1.0)]
+    store.reset_run(ids["r/0"])
+    assert store.status(ids["r/0"]) == "pending" and store.metric_rows(ids["r/0"], "x") == []
+
+
+def test_running_runs_are_marked_failed_on_resume(tmp_path):
+    store, experiment, ids = _store(tmp_path, runs=2)
+    store.start_run(ids["r/0"])
+    assert store.mark_interrupted(experiment, "killed") == 1
+    assert store.statuses(experiment) == {"r/0": "failed", "r/1": "pending"}
+
+
+def test_csv_and_monitor_export(tmp_path):
+    store, _, ids = _store(tmp_path)
+    with store.writer(ids["r/0"]) as writer:
+        for episode, (ret, length) in enumerate([(1.0, 4), (1000.0, 5)]):
+            writer.log("rollout/episode_return", ret, step=9, episode=episode)
+            writer.log("rollout/episode_length", length, step=9, episode=episode)
+            writer.log("rollout/episode_time", 0.5, step=9, episode=episode)
+    files = store.export_csv(tmp_path / "csv")
+    names = sorted(path.name for path in files)
+    assert names == ["metrics.csv", "run00001.monitor.csv", "runs.csv"]
+    with open(tmp_path / "csv" / "metrics.csv") as handle:
+        assert len(list(csv.DictReader(handle))) == 6
+    monitor = (tmp_path / "csv" / "monitor" / "run00001.monitor.csv").read_text().splitlines()
+    assert monitor[0].startswith("#") and json.loads(monitor[0][1:])["env_id"] == "hallway"
+    assert monitor[1:] == ["r,l,t", "1.0,4,0.5", "1000.0,5,0.5"]
+
+
+@pytest.mark.skipif(importlib.util.find_spec("tensorboard") is None,
+                    reason="tensorboard is not installed")
+def test_tensorboard_export(tmp_path):  # pragma: no cover - needs tensorboard
+    store, _, ids = _store(tmp_path)
+    with store.writer(ids["r/0"]) as writer:
+        writer.log("eval/gap", 1.0, step=1)
+    (folder,) = export_tensorboard(store, tmp_path / "tb")
+    assert any(path.name.startswith("events.out.tfevents") for path in folder.iterdir())
+
+
+def test_tensorboard_export_says_what_is_missing(tmp_path):
+    if importlib.util.find_spec("tensorboard") is not None:
+        pytest.skip("tensorboard is installed")
+    store, _, _ = _store(tmp_path)
+    with pytest.raises(RuntimeError, match="pip install tensorboard"):
+        export_tensorboard(store, tmp_path / "tb")

@@ -1,0 +1,1 @@
+"""Tests of rlcore.model_based."""
