@@ -10,6 +10,7 @@ import click
 
 from rlcore.cli.bandit import bandit
 from rlcore.cli.bench import bench
+from rlcore.cli.evaluate import evaluate
 from rlcore.cli.experiment import experiment
 from rlcore.cli.report import report
 from rlcore.cli.solve import solve
@@ -17,7 +18,7 @@ from rlcore.cli.train import train
 
 __all__ = ["COMMANDS", "main"]
 
-COMMANDS: tuple[click.Command, ...] = (solve, train, bandit, experiment, report, bench)
+COMMANDS: tuple[click.Command, ...] = (solve, train, evaluate, bandit, experiment, report, bench)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})

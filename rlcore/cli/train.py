@@ -19,8 +19,8 @@ import click
 import gymnasium as gym
 import numpy as np
 
-from rlcore.cli.environments import env_model, format_policy, make_env, parse_env_kwargs
-from rlcore.evaluation import evaluate, optimality_gap
+from rlcore.cli.environments import make_env, parse_env_kwargs
+from rlcore.cli.evaluate import print_evaluation
 from rlcore.model_based import DynaQ, ModelBasedAgent, PrioritizedSweeping
 from rlcore.tabular import ExpectedSarsa, QLearning, Sarsa, parse_schedule
 
@@ -164,20 +164,7 @@ def _report(learner: Any, env_id: str, env_kwargs: dict[str, Any], options: dict
         last = returns[-100:]
         click.echo(f"return while learning: mean {np.mean(returns):.4g} over all episodes, "
                    f"{np.mean(last):.4g} over the last {len(last)}")
-    env = make_env(env_id, env_kwargs)
-    result = evaluate(learner, env, episodes=options["eval_episodes"], seed=options["seed"] + 1)
-    click.echo(f"greedy evaluation: mean return {result.mean_return:.4g} "
-               f"(+/- {result.standard_error:.2g}) over {options['eval_episodes']} episodes")
-    try:
-        mdp = env_model(env, getattr(learner, "gamma", None))
-    except click.UsageError:
-        click.echo("exact optimality gap: not available (the env's model is unknown)")
-        return
-    policy = learner.policy()
-    click.echo("greedy policy:")
-    click.echo(format_policy(env, mdp, policy))
-    click.echo(f"exact optimality gap V*(s0) - V^pi(s0): {optimality_gap(mdp, policy):.6g} "
-               f"(gamma = {mdp.gamma:g})")
+    print_evaluation(learner, env_id, env_kwargs, options["eval_episodes"], options["seed"] + 1)
 
 
 def _command(name: str, trainer: Trainer) -> click.Command:
