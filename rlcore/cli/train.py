@@ -90,6 +90,30 @@ TRAINERS: dict[str, Trainer] = {
         TABULAR_OPTIONS[1:],
         "Prioritized sweeping: model backups ordered by their change.",
     ),
+    "dqn": Trainer(
+        lambda env, options, seed: __import__("rlcore.deep", fromlist=["DQN"]).DQN(
+            env, architecture=options["architecture"], gamma=options["gamma"], seed=seed
+        ),
+        (
+            click.Option(["--architecture"], default="shared", show_default=True,
+                         type=click.Choice(["shared", "per_action", "per_state", "state_action"]),
+                         help="Q-network layout (Concept 37)."),
+            TABULAR_OPTIONS[2],
+        ),
+        "Deep Q-learning (DQN): replay window and target network (needs torch).",
+    ),
+    "fitted-q": Trainer(
+        lambda env, options, seed: __import__("rlcore.deep", fromlist=["FittedQ"]).FittedQ(
+            env, points_per_iteration=options["points_per_iteration"], gamma=options["gamma"],
+            epsilon=options["epsilon"], seed=seed,
+        ),
+        (
+            click.Option(["--points-per-iteration"], type=click.IntRange(min=1), default=1000,
+                         show_default=True, help="m: experiences gathered per fit."),
+            *TABULAR_OPTIONS[1:3],
+        ),
+        "Fitted Q-learning: gather m points with Q_old, fit Q_new from scratch (needs torch).",
+    ),
     "finite-difference": Trainer(
         lambda env, options, seed: __import__(
             "rlcore.policy_search", fromlist=["FiniteDifference"]

@@ -248,6 +248,11 @@ def _planning(path: str) -> Callable[[Any, Any, int], Any]:
     return build
 
 
+def _deep_config(name: str) -> type[Any]:
+    """A config dataclass of rlcore.deep.config (importable without torch)."""
+    return getattr(importlib.import_module("rlcore.deep.config"), name)
+
+
 def _solver(name: str) -> Callable[[Any, Any, int], Any]:
     def build(env: Any, config: SolverConfig, seed: int) -> Any:
         import rlcore.mdp as mdp
@@ -300,6 +305,15 @@ LEARNERS: dict[str, LearnerSpec] = {
         FiniteDifferenceConfig,
         _planning("rlcore.policy_search:FiniteDifference"),
         "policy search: finite-difference gradient ascent",
+    ),
+    "dqn": LearnerSpec(
+        "mdp", _deep_config("DQNConfig"), _planning("rlcore.deep:DQN"), "deep Q-learning (torch)"
+    ),
+    "fitted-q": LearnerSpec(
+        "mdp",
+        _deep_config("FittedQConfig"),
+        _planning("rlcore.deep:FittedQ"),
+        "fitted Q-learning (torch)",
     ),
     "reinforce": LearnerSpec(
         "mdp",

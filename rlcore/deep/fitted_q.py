@@ -1,0 +1,231 @@
+"""Fitted Q-learning (the chapter's Definition 45): gather with Q_old, fit Q_new from scratch.
+
+Each round gathers m = ``points_per_iteration`` experiences acting epsilon-greedily on
+Q_old, adds them to the data set D, turns every experience of D into a regression pair
+
+    x = (s, a),    y = r + gamma (1 - terminated) max_a' Q_old(s', a')
+
+and fits Q_new from scratch on all of D, shuffled; Q_new then replaces Q_old. Q_old
+starts at 0 everywhere. Reference: the chapter's Definition 45; Ernst, Geurts and
+Wehenkel (2005), "Tree-based batch mode reinforcement learning"; Riedmiller (2005).
+
+Shapes: x is the encoded state (one-hot for Discrete observations) followed by the one-hot
+action, (N, D + A); ``q_values(observation)`` is (A,). Actions must be Discrete.
+
+>>> from rlcore.envs import HallwayEnv
+>>> agent = FittedQ(HallwayEnv(), points_per_iteration=50, gamma=0.9, seed=0).learn(100)
+>>> agent.rounds, len(agent.dataset_rewards)
+(2, 100)
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from rlcore.deep.regressors import MLPRegressor, Regressor
+from rlcore.seeding import make_rng, spawn_seeds
+from rlcore.tabular.exploration import greedy_action
+from rlcore.tabular.schedules import Schedule, as_schedule
+
+__all__ = ["FittedQ"]
+
+
+class FittedQ:
+    """Fitted Q-learning with a pluggable regressor (a torch MLP by default).
+
+    Each round: Q_new = fit({((s, a), r + gamma (1 - terminated) max_a' Q_old(s', a'))} over
+    all of D, shuffled), then Q_old <- Q_new (Definition 45; Ernst et al., 2005). Shapes:
+    features (N, D + A), ``q_values(s)`` (A,), ``policy()`` (S,) for Discrete observations.
+
+    Args:
+        env: a Gymnasium env with a Discrete action space and Discrete or Box observations.
+        points_per_iteration: m, the experiences gathered per round.
+        gamma: the discount.
+        epsilon: epsilon-greedy's rate while gathering, a number or a schedule of the step.
+        regressor: None for :class:`~rlcore.deep.regressors.MLPRegressor`, or any object
+            with ``fit(X, y)`` (from scratch) and ``predict(X)``.
+        seed: fixes the run (exploration, episode seeds, the default regressor).
+
+    """
+
+    def __init__(
+        self,
+        env: gym.Env[Any, Any],
+        *,
+        points_per_iteration: int = 1000,
+        gamma: float = 0.99,
+        epsilon: float | Schedule = 0.1,
+        regressor: Regressor | None = None,
+        seed: int = 0,
+    ) -> None:
+        observation_space, action_space = env.observation_space, env.action_space
+        if not isinstance(action_space, gym.spaces.Discrete):
+            raise ValueError(f"FittedQ needs a Discrete action space; got {action_space}")
+        if not isinstance(observation_space, (gym.spaces.Discrete, gym.spaces.Box)):
+            raise ValueError(
+                f"unsupported observation space {observation_space}: needs Discrete or Box"
+            )
+        if (
+            isinstance(points_per_iteration, bool)
+            or not isinstance(points_per_iteration, int)
+            or points_per_iteration < 1
+        ):
+            raise ValueError(
+                f"points_per_iteration must be a positive integer; got {points_per_iteration!r}"
+            )
+        if (
+            isinstance(gamma, bool)
+            or not isinstance(gamma, (int, float))
+            or not 0.0 <= gamma <= 1.0
+        ):
+            raise ValueError(f"gamma must be a number in [0, 1]; got {gamma!r}")
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ValueError(f"seed must be a non-negative integer; got {seed!r}")
+        self.env, self.seed, self.gamma = env, seed, float(gamma)
+        self.points_per_iteration = points_per_iteration
+        self.epsilon = as_schedule(epsilon, "epsilon", 0.0, 1.0)
+        regressor_seed, explore_seed, env_seed = spawn_seeds(seed, 3)
+        self.regressor: Any = (
+            regressor if regressor is not None else MLPRegressor(seed=regressor_seed)
+        )
+        self.explore_rng, self.env_rng = make_rng(explore_seed), make_rng(env_seed)
+        self.num_actions = int(action_space.n)
+        self._discrete_observations = isinstance(observation_space, gym.spaces.Discrete)
+        self._observations: list[Any] = []
+        self._actions: list[int] = []
+        self.dataset_rewards: list[float] = []
+        self._next_observations: list[Any] = []
+        self._terminated: list[float] = []
+        self.rounds = 0
+        self.num_timesteps = 0
+        self.episode_returns: list[float] = []
+        self.episode_lengths: list[int] = []
+        self._observation: Any = None
+        self._episode_seed = 0
+        self._episode_actions: list[Any] = []
+        self._episode_return = 0.0
+
+    # -- features -------------------------------------------------------------------------
+    def _encode_states(self, observations: Any) -> np.ndarray:
+        space: Any = self.env.observation_space
+        if self._discrete_observations:
+            indices = np.asarray(observations, dtype=np.int64).reshape(-1) - int(space.start)
+            return np.eye(int(space.n), dtype=np.float32)[indices]
+        array = np.asarray(observations, dtype=np.float32)
+        return array.reshape(array.shape[0], -1)
+
+    def features(self, observations: Any, actions: Any) -> np.ndarray:
+        """X = [encoded s, one-hot a] for each pair: (N, D + A)."""
+        states = self._encode_states(observations)
+        actions = np.eye(self.num_actions, dtype=np.float32)[np.asarray(actions, dtype=np.int64)]
+        return np.concatenate([states, actions], axis=1)
+
+    def _all_q_values(self, observations: Any) -> np.ndarray:
+        """Q_old(s, a) for every state of the batch and every action: (N, A)."""
+        states = self._encode_states(observations)
+        count = states.shape[0]
+        tiled = np.repeat(states, self.num_actions, axis=0)
+        actions = np.tile(np.eye(self.num_actions, dtype=np.float32), (count, 1))
+        predicted = np.asarray(self.regressor.predict(np.concatenate([tiled, actions], axis=1)))
+        return predicted.reshape(count, self.num_actions)
+
+    # -- acting ---------------------------------------------------------------------------
+    def q_values(self, observation: Any) -> np.ndarray:
+        """Q(s, .) under the current regressor (zeros before the first round): (A,)."""
+        if self.rounds == 0:
+            return np.zeros(self.num_actions)
+        return self._all_q_values(np.asarray(observation)[None])[0]
+
+    def policy(self) -> np.ndarray:
+        """The greedy action of every state, (S,) (Discrete observation spaces only)."""
+        from rlcore.deep.dqn import _greedy_policy
+
+        return _greedy_policy(self, self.env.observation_space)
+
+    def predict(self, observation: Any) -> int:
+        """Arg max_a Q(s, a), ties toward the lowest action."""
+        return int(np.argmax(self.q_values(observation)))
+
+    def act(self, observation: Any) -> int:
+        """Epsilon-greedy on Q_old, greedy ties broken at random."""
+        if self.explore_rng.random() < self.epsilon(self.num_timesteps):
+            return int(self.explore_rng.integers(self.num_actions))
+        return greedy_action(self.q_values(observation), self.explore_rng)
+
+    # -- learning -------------------------------------------------------------------------
+    def update(
+        self, observation: Any, action: Any, reward: float, next_observation: Any, terminated: bool
+    ) -> dict[str, float]:
+        """Add one experience to D; after every m of them, fit Q_new (returns ``rounds``)."""
+        from rlcore.envs import check_discrete_action
+
+        action = check_discrete_action(action, self.env.action_space)
+        return self._record(observation, action, reward, next_observation, terminated)
+
+    def _record(
+        self, observation: Any, action: Any, reward: float, next_observation: Any, terminated: bool
+    ) -> dict[str, float]:
+        if not math.isfinite(reward):
+            raise ValueError(f"reward {reward!r} at step {self.num_timesteps + 1} is not finite")
+        self._observations.append(observation)
+        self._actions.append(int(action))
+        self.dataset_rewards.append(float(reward))
+        self._next_observations.append(next_observation)
+        self._terminated.append(float(terminated))
+        self.num_timesteps += 1
+        if self.num_timesteps % self.points_per_iteration == 0:
+            return self.fit_round()
+        return {}
+
+    def fit_round(self) -> dict[str, float]:
+        """Y from Q_old for all of D, then fit Q_new from scratch on D shuffled."""
+        rewards = np.asarray(self.dataset_rewards)
+        terminated = np.asarray(self._terminated)
+        next_values = (
+            self._all_q_values(self._next_observations).max(axis=1)
+            if self.rounds
+            else np.zeros(rewards.shape[0])
+        )
+        targets = rewards + self.gamma * (1.0 - terminated) * next_values
+        if not np.all(np.isfinite(targets)):
+            raise FloatingPointError(f"non-finite fitted-Q targets at step {self.num_timesteps}")
+        order = self.explore_rng.permutation(rewards.shape[0])
+        features = self.features(self._observations, self._actions)
+        self.regressor.fit(features[order], targets[order])
+        self.rounds += 1
+        return {"rounds": float(self.rounds), "target_mean": float(targets.mean())}
+
+    def learn(
+        self,
+        total_steps: int | None = None,
+        *,
+        episodes: int | None = None,
+        callback: Callable[[Any], bool | None] | None = None,
+        progress: bool = False,
+    ) -> FittedQ:
+        """Gather and fit: ``total_steps`` / m rounds (and/or an episode budget)."""
+        from rlcore.deep.loop import run_loop
+
+        if total_steps is None and episodes is None:
+            raise ValueError("learn needs total_steps or episodes")
+        run_loop(self, total_steps, episodes, callback, progress)
+        return self
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Save the data set, the MLP and the generators (default regressor only)."""
+        from rlcore.deep.fitted_q_checkpoint import save_fitted_q
+
+        save_fitted_q(self, path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str], env: gym.Env[Any, Any] | None = None) -> FittedQ:
+        """Load a saved FittedQ; ``env`` defaults to ``gymnasium.make`` of the saved env id."""
+        from rlcore.deep.fitted_q_checkpoint import load_fitted_q
+
+        return load_fitted_q(cls, path, env)
