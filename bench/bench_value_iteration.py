@@ -89,9 +89,23 @@ def best_of(function, large: bool):
 
 
 def run_case(name: str, build_rlcore, build_pymdp, bound_bandwidth: float, rows: list) -> None:
+    """Measure one case, append its rows, and say so at once (a late failure loses nothing)."""
+    start = time.perf_counter()
+    try:
+        _run_case(name, build_rlcore, build_pymdp, bound_bandwidth, rows)
+    except Exception as error:  # a benchmark reports a failing case and goes on
+        rows.append([name, "rlcore", f"error: {error}", *[""] * 9])
+    print(f"  {name}: {time.perf_counter() - start:.1f} s", flush=True)
+    for row in rows[-2:]:
+        if row[0] == name:
+            print("    " + " | ".join(str(cell) for cell in row), flush=True)
+
+
+def _run_case(name: str, build_rlcore, build_pymdp, bound_bandwidth: float, rows: list) -> None:
     mdp, build = timed(build_rlcore)
     large = mdp.num_states * mdp.num_actions > 200_000 or mdp.num_states > 5000
-    mdp, build = best_of(build_rlcore, large)
+    if not large:
+        mdp, build = best_of(build_rlcore, large)
     solution, solve = best_of(lambda: value_iteration(mdp, tol=EPSILON), large)
     sweep_options = {}
     for threads in (1, 2):
@@ -196,6 +210,16 @@ def main() -> None:
         build = lambda cells=layout: grid_world_mdp(cells, slip=0.1, gamma=GAMMA)  # noqa: E731
         peer = pymdp_from_sparse(build()) if side <= 100 else None
         run_case(f"grid {side}x{side}", build, peer, bandwidth, rows)
+    single_precision = []
+    if not quick:  # the 10^6-state grid end to end with the float32 option
+        build, start = grid_world_mdp, time.perf_counter()
+        mdp = build(open_grid_layout(1000, 1000), slip=0.1, gamma=GAMMA)
+        solution = value_iteration(mdp, tol=EPSILON, dtype=np.float32)
+        seconds = time.perf_counter() - start
+        single_precision.append(
+            f"grid 1000x1000, float32: end to end {seconds:.2f} s, "
+            f"{solution.iterations} iterations, converged {solution.converged}"
+        )
     print_table(
         [
             "case",
@@ -213,6 +237,8 @@ def main() -> None:
         ],
         rows,
     )
+    for line in single_precision:
+        print(line)
 
 
 if __name__ == "__main__":

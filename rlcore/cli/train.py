@@ -76,12 +76,35 @@ TRAINERS: dict[str, Trainer] = {
     "expected-sarsa": Trainer(_tabular(ExpectedSarsa), TABULAR_OPTIONS, "Tabular expected SARSA."),
     "model-based": Trainer(
         lambda env, options, seed: ModelBasedAgent(
-            env, gamma=options["gamma"], epsilon=options["epsilon"], seed=seed
+            env, gamma=options["gamma"], epsilon=options["epsilon"],
+            exploration=options["exploration"], known_threshold=options["known_threshold"],
+            max_reward=options["max_reward"], seed=seed,
         ),
-        TABULAR_OPTIONS[1:3],
-        "Model-based: re-plan on the estimated MDP by value iteration (epsilon-greedy).",
+        (
+            *TABULAR_OPTIONS[1:3],
+            click.Option(["--exploration"], default="epsilon_greedy", show_default=True,
+                         type=click.Choice(["epsilon_greedy", "rmax"]),
+                         help="epsilon-greedy, or R-max optimism for unknown pairs."),
+            click.Option(["--known-threshold"], type=click.IntRange(min=1), default=5,
+                         show_default=True, help="R-max's m: visits before a pair is known."),
+            click.Option(["--max-reward"], type=float, default=None,
+                         help="R-max's r_max (default: the largest reward of env.mdp)."),
+        ),
+        "Model-based: re-plan on the estimated MDP by value iteration.",
     ),
-    "dyna-q": Trainer(_tabular(DynaQ), TABULAR_OPTIONS, "Dyna-Q: Q-learning plus model replay."),
+    "dyna-q": Trainer(
+        lambda env, options, seed: DynaQ(
+            env, learning_rate=options["learning_rate"], gamma=options["gamma"],
+            epsilon=options["epsilon"], q_init=options["q_init"],
+            planning_steps=options["planning_steps"], seed=seed,
+        ),
+        (
+            *TABULAR_OPTIONS,
+            click.Option(["--planning-steps"], type=click.IntRange(min=0), default=10,
+                         show_default=True, help="Simulated updates per real step (n)."),
+        ),
+        "Dyna-Q: Q-learning plus n model-replay updates per real step.",
+    ),
     "prioritized-sweeping": Trainer(
         lambda env, options, seed: PrioritizedSweeping(
             env, gamma=options["gamma"], epsilon=options["epsilon"], q_init=options["q_init"],

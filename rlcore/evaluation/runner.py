@@ -111,7 +111,7 @@ def run_experiment(
     interrupted = False
     bar = tqdm(total=total, initial=skipped, unit="run", disable=not progress, desc=experiment.name)
     try:
-        for status in _dispatch(backend, tasks, workers, address):
+        for status in _dispatch(backend, tasks, workers, address, progress):
             counts[status] = counts.get(status, 0) + 1
             bar.update(1)
     except (KeyboardInterrupt, BrokenProcessPool) as error:
@@ -134,12 +134,16 @@ def run_experiment(
 
 
 def _dispatch(
-    backend: str, tasks: Sequence[Task], workers: int | None, address: str | None
+    backend: str,
+    tasks: Sequence[Task],
+    workers: int | None,
+    address: str | None,
+    progress: bool = False,
 ) -> Iterator[str]:
     if not tasks:
         return iter(())
-    if backend == "serial":
-        return (execute_run(*task) for task in tasks)
+    if backend == "serial":  # one run at a time: a bar within each run too
+        return (execute_run(*task, progress=progress) for task in tasks)
     if backend == "process":
         return _run_processes(tasks, workers or os.cpu_count() or 1)
     return _run_ray(tasks, address, workers)

@@ -20,6 +20,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from tqdm import tqdm
 
 import rlcore.envs  # noqa: F401  (registers the rlcore/ ids)
 from rlcore.envs import action_arrows, grid_shape
@@ -67,11 +68,12 @@ def known_model(env: Any) -> TabularMDP | None:
         return None
 
 
-def execute_run(store_path: str, run_id: int, spec_json: str) -> str:
+def execute_run(store_path: str, run_id: int, spec_json: str, progress: bool = False) -> str:
     """Run one run and record it in the store at ``store_path``; return its final status.
 
     Exceptions mark the run failed (with the error) and are not re-raised, except
-    KeyboardInterrupt and SystemExit, which mark it failed and propagate.
+    KeyboardInterrupt and SystemExit, which mark it failed and propagate. ``progress``
+    shows a bar over the run's budget (the serial backend; workers show none).
     """
     spec = RunSpec.from_json(spec_json)
     store = ResultsStore(store_path)
@@ -83,7 +85,7 @@ def execute_run(store_path: str, run_id: int, spec_json: str) -> str:
             elif kind == "bandit":
                 result = _play_bandit(spec, writer)
             else:
-                result = _learn(spec, writer)
+                result = _learn(spec, writer, progress)
             writer.finish(result)
         return "finished"
     except Exception:
@@ -209,7 +211,7 @@ class _Measurements:
         }
 
 
-def _learn(spec: RunSpec, writer: MetricWriter) -> dict[str, Any]:
+def _learn(spec: RunSpec, writer: MetricWriter, progress: bool = False) -> dict[str, Any]:
     assert spec.budget is not None
     learner_seed, eval_seed = spawn_seeds(spec.seed, 2)
     env = make_environment(spec.env)
@@ -218,15 +220,18 @@ def _learn(spec: RunSpec, writer: MetricWriter) -> dict[str, Any]:
     unit, amount, every = spec.budget.unit, spec.budget.amount, spec.measure.eval_every
     measurements.measure(learner, 0)
     done = 0
-    while done < amount:
-        chunk = min(every, amount - done)
-        if unit == "steps":
-            learner.learn(total_steps=chunk)
-        else:
-            learner.learn(episodes=chunk)
-        done += chunk
-        step = measurements.episodes(learner)
-        measurements.measure(learner, step)
+    with tqdm(total=amount, unit=unit[:-1], leave=False, disable=not progress,
+              desc=spec.learner) as bar:
+        while done < amount:
+            chunk = min(every, amount - done)
+            if unit == "steps":
+                learner.learn(total_steps=chunk)
+            else:
+                learner.learn(episodes=chunk)
+            done += chunk
+            bar.update(chunk)
+            step = measurements.episodes(learner)
+            measurements.measure(learner, step)
     return measurements.result(learner)
 
 

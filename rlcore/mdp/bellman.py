@@ -10,6 +10,7 @@ from __future__ import annotations
 import itertools
 import os
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -67,7 +68,7 @@ class BellmanOperator:
         self.rewards = mdp.rewards.reshape(-1).astype(dtype)
         self.terminal = np.flatnonzero(mdp.terminal)
         self._q = np.empty(self.num_states * self.num_actions, dtype=dtype)
-        self._blocks: list[tuple[int, int, sp.csr_matrix]] = []
+        self._blocks: list[_Block] = []
         self._pool: ThreadPoolExecutor | None = None
         if not self.sparse:
             if matrix.size <= SMALL_DENSE_ENTRIES:  # cheap to copy: fold gamma in, save a pass
@@ -82,7 +83,18 @@ class BellmanOperator:
         threads = _default_threads(self.matrix.nnz) if threads is None else threads
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise ValueError(f"threads must be a positive integer; got {threads!r}")
-        self._blocks = _row_blocks(self.matrix, threads)
+        self._blocks = [
+            _Block(
+                start,
+                stop,
+                block,
+                self.terminal[
+                    (self.terminal >= start // self.num_actions)
+                    & (self.terminal < stop // self.num_actions)
+                ],
+            )
+            for start, stop, block in _row_blocks(self.matrix, threads, self.num_actions)
+        ]
         if len(self._blocks) > 1:
             self._pool = ThreadPoolExecutor(len(self._blocks))
 
@@ -90,30 +102,37 @@ class BellmanOperator:
         if getattr(self, "_pool", None) is not None:
             self._pool.shutdown(wait=False)  # type: ignore[union-attr]
 
-    def _sparse_product(self, values: np.ndarray) -> None:
-        """Write R + (gamma T) V into the Q storage, one row block per thread."""
+    def _multiply(self, block: _Block, values: np.ndarray) -> None:
+        """Write R + (gamma T) V into the block's rows of the Q storage."""
+        start, stop, matrix = block.start, block.stop, block.matrix
+        if _csr_matvec is None:
+            self._q[start:stop] = self.rewards[start:stop] + matrix @ values
+            return
+        out = self._q[start:stop]
+        np.copyto(out, self.rewards[start:stop])
+        _csr_matvec(
+            stop - start, matrix.shape[1], matrix.indptr, matrix.indices, matrix.data, values, out
+        )
 
-        def multiply(block: tuple[int, int, sp.csr_matrix]) -> None:
-            start, stop, matrix = block
-            if _csr_matvec is None:
-                self._q[start:stop] = self.rewards[start:stop] + matrix @ values
-                return
-            out = self._q[start:stop]
-            np.copyto(out, self.rewards[start:stop])
-            _csr_matvec(
-                stop - start,
-                matrix.shape[1],
-                matrix.indptr,
-                matrix.indices,
-                matrix.data,
-                values,
-                out,
-            )
-
+    def _map(self, work: Any) -> list[Any]:
+        """Run ``work(block)`` on every row block, in the thread pool when there is one."""
         if self._pool is None:
-            multiply(self._blocks[0])
-        else:
-            list(self._pool.map(multiply, self._blocks))
+            return [work(block) for block in self._blocks]
+        return list(self._pool.map(work, self._blocks))
+
+    def _sweep_block(
+        self, block: _Block, values: np.ndarray, out: np.ndarray, difference: np.ndarray
+    ) -> tuple[float, float]:
+        """One block's share of a sweep: its Q rows, max over actions, difference, bounds."""
+        self._multiply(block, values)
+        first, last = block.start // self.num_actions, block.stop // self.num_actions
+        rows = self._q[block.start : block.stop].reshape(-1, self.num_actions)
+        max_over_actions(rows, out[first:last])
+        if block.terminal.size:
+            out[block.terminal] = 0.0
+        change = difference[first:last]
+        np.subtract(out[first:last], values[first:last], out=change)
+        return float(change.min()), float(change.max())
 
     @property
     def nbytes(self) -> int:
@@ -126,7 +145,8 @@ class BellmanOperator:
     def q_values(self, values: np.ndarray) -> np.ndarray:
         """Q of shape (S, A) for V, which must be 0 on terminal states (reused storage)."""
         if self.sparse:
-            self._sparse_product(values.astype(self.dtype, copy=False))
+            vector = values.astype(self.dtype, copy=False)
+            self._map(lambda block: self._multiply(block, vector))
         else:
             np.dot(self.matrix, values, out=self._q)
             if self._scale != 1.0:
@@ -142,6 +162,35 @@ class BellmanOperator:
             out[self.terminal] = 0.0
         return q_values
 
+    def sweep(
+        self, values: np.ndarray, out: np.ndarray, difference: np.ndarray
+    ) -> tuple[np.ndarray, float, float]:
+        """One sweep of value iteration with its stopping statistics.
+
+        Writes max_a Q(s, a) into ``out`` (0 on terminal states) and ``out - values`` into
+        ``difference``; returns (Q (S, A), min difference, max difference). For sparse T each
+        thread does all of this for its own block of states.
+        """
+        if not self.sparse:
+            q_values = self.backup(values, out)
+            np.subtract(out, values, out=difference)
+            return q_values, float(difference.min()), float(difference.max())
+        vector = values.astype(self.dtype, copy=False)
+        bounds = self._map(lambda block: self._sweep_block(block, vector, out, difference))
+        low = min(bound[0] for bound in bounds)
+        high = max(bound[1] for bound in bounds)
+        return self._q.reshape(self.num_states, self.num_actions), low, high
+
+
+@dataclass(frozen=True)
+class _Block:
+    """Rows start..stop of T (whole states), their CSR view and their terminal states."""
+
+    start: int
+    stop: int
+    matrix: sp.csr_matrix
+    terminal: np.ndarray
+
 
 def _default_threads(nonzeros: int) -> int:
     """Threads for a sparse product: the available cores (at most 4) for large T, else 1."""
@@ -151,10 +200,16 @@ def _default_threads(nonzeros: int) -> int:
     return max(1, min(4, available or 1))
 
 
-def _row_blocks(matrix: sp.csr_matrix, count: int) -> list[tuple[int, int, sp.csr_matrix]]:
-    """Split a CSR matrix into ``count`` row blocks of about equal nonzeros (views of its data)."""
+def _row_blocks(
+    matrix: sp.csr_matrix, count: int, align: int
+) -> list[tuple[int, int, sp.csr_matrix]]:
+    """Split CSR rows into ``count`` blocks of about equal nonzeros (views of its data).
+
+    Cuts fall on multiples of ``align`` (A), so that a block holds whole states.
+    """
     targets = np.linspace(0, matrix.nnz, count + 1)
-    cuts = np.unique(np.searchsorted(matrix.indptr, targets).clip(0, matrix.shape[0]))
+    cuts = np.searchsorted(matrix.indptr, targets).clip(0, matrix.shape[0])
+    cuts = np.unique(cuts // align * align)
     cuts[0], cuts[-1] = 0, matrix.shape[0]
     blocks = []
     for start, stop in itertools.pairwise(cuts):

@@ -187,9 +187,7 @@ def _value_iteration_discounted(
     updated = np.empty_like(values)
     difference = np.empty_like(values)
     for iteration in range(1, max_iterations + 1):
-        q_values = operator.backup(values, updated)
-        np.subtract(updated, values, out=difference)
-        low, high = float(difference.min()), float(difference.max())
+        q_values, low, high = operator.sweep(values, updated, difference)
         values, updated = updated, values
         if stopping == "span" and factor * (high - low) < tol:
             return _solution(mdp, q_values, factor * (low + high) / 2.0, iteration, True)
@@ -248,9 +246,32 @@ def _evaluate(mdp: TabularMDP, policy: np.ndarray) -> np.ndarray:
     system = sp.identity(num_states, format="csc") - mdp.gamma * sp.csc_matrix(transitions)
     if num_states <= _SPARSE_SOLVE_STATES:
         return np.asarray(spla.spsolve(system, rewards))
-    solution, info = spla.bicgstab(system, rewards, rtol=1e-12, atol=0.0, maxiter=10_000)
-    if info != 0:
-        raise RuntimeError(f"policy evaluation did not converge (BiCGSTAB info={info})")
+    return _krylov_solve(sp.csr_matrix(system), rewards)
+
+
+def _krylov_solve(system: sp.csr_matrix, rewards: np.ndarray) -> np.ndarray:
+    """Solve (I - gamma P_pi) V = R_pi iteratively: BiCGSTAB, then GMRES from its answer.
+
+    BiCGSTAB can break down (info < 0) on these systems even close to the solution, so the
+    answer is judged by its residual, not by the solver's flag: ||(I - gamma P) V - R||_inf
+    at most 1e-10 max(1, ||R||_inf), which bounds the error of V by that over (1 - gamma).
+    """
+    tolerance = 1e-10 * max(1.0, float(np.max(np.abs(rewards), initial=0.0)))
+
+    def residual(values: np.ndarray) -> float:
+        return float(np.max(np.abs(system @ values - rewards), initial=0.0))
+
+    solution, _ = spla.bicgstab(system, rewards, rtol=1e-12, atol=0.0, maxiter=10_000)
+    if residual(solution) <= tolerance:
+        return np.asarray(solution)
+    solution, _ = spla.gmres(
+        system, rewards, x0=solution, rtol=1e-13, atol=0.0, restart=100, maxiter=100
+    )
+    error = residual(solution)
+    if error > tolerance:
+        raise RuntimeError(
+            f"policy evaluation did not converge: residual {error:.3g} > {tolerance:.3g}"
+        )
     return np.asarray(solution)
 
 

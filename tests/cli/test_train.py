@@ -42,3 +42,26 @@ def test_bad_options_give_clear_errors() -> None:
     assert bad.exit_code != 0 and "Discrete observation space" in bad.output
     bad = runner.invoke(main, ["train", "q-learning", "--env", "FrozenLake-v1"])
     assert bad.exit_code != 0 and "--steps or --episodes" in bad.output
+
+
+def test_train_model_based_with_rmax_finds_the_far_reward():
+    result = CliRunner().invoke(
+        main,
+        ["train", "model-based", "--env", "rlcore/Hallway-v0", "--gamma", "0.9", "--episodes",
+         "30", "--exploration", "rmax", "--known-threshold", "1", "--no-progress",
+         "--eval-episodes", "1"],
+        catch_exceptions=False,
+    )
+    assert result.exit_code == 0, result.output
+    assert "exact optimality gap V*(s0) - V^pi(s0): 0 " in result.output
+
+
+def test_train_dyna_q_takes_its_planning_steps():
+    result = CliRunner().invoke(
+        main,
+        ["train", "dyna-q", "--env", "FrozenLake-v1", "--steps", "300", "--planning-steps", "2",
+         "--no-progress", "--eval-episodes", "1"],
+        catch_exceptions=False,
+    )
+    assert result.exit_code == 0, result.output
+    assert "steps: 300" in result.output

@@ -212,3 +212,10 @@ def test_threaded_sparse_product_equals_the_single_threaded_one():
     assert np.array_equal(threaded.values, value_iteration(mdp, tol=1e-8, threads=1).values)
     with pytest.raises(ValueError, match="threads must be a positive integer; got 0"):
         BellmanOperator(mdp, threads=0)
+
+
+def test_policy_evaluation_of_a_very_large_sparse_mdp_is_iterative_and_exact():
+    mdp = grid_world_mdp(open_grid_layout(260, 260), slip=0.1, gamma=0.95)  # 67,600 states
+    solution = value_iteration(mdp, tol=1e-9)
+    evaluated = policy_evaluation(mdp, solution.policy)  # past the sparse-LU size: Krylov
+    assert np.max(np.abs(evaluated - solution.values)) < 1e-8
