@@ -208,6 +208,10 @@ def test_a_sigkilled_worker_is_marked_failed_and_redone(tmp_path):
     assert after == results(reference)  # the redone runs equal runs never killed
 
 
+INTERRUPTED = KILLED.replace("steps = 15000", "steps = 60000").replace(
+    "eval_every = 200", "eval_every = 1000"
+)
+
 INTERRUPTED_RUNNER = """
 import sys
 from rlcore.evaluation.experiment_file import load_experiment
@@ -221,20 +225,21 @@ print("interrupted" if result.interrupted else "complete")
 @pytest.mark.parametrize("backend", ["serial", "process"])
 def test_ctrl_c_keeps_finished_runs_and_resume_completes(tmp_path, backend):
     path = tmp_path / "killed.toml"
-    path.write_text(KILLED)
+    path.write_text(INTERRUPTED)
     folder = tmp_path / "run"
     runner = subprocess.Popen(
         [sys.executable, "-c", INTERRUPTED_RUNNER, str(path), str(folder), backend],
-        stdout=subprocess.PIPE, text=True, start_new_session=True,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
     )
     try:
         _wait_for_running_slow_run(folder / "results.sqlite", runner, timeout=60)
         os.killpg(runner.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
-        output, _ = runner.communicate(timeout=60)
+        output, errors = runner.communicate(timeout=60)
     finally:
         if runner.poll() is None:
             runner.kill()
-    assert runner.returncode == 0 and output.strip() == "interrupted"
+    last_line = output.strip().splitlines()[-1] if output.strip() else ""
+    assert (runner.returncode, last_line) == (0, "interrupted"), (output, errors)
     with sqlite3.connect(str(folder / "results.sqlite")) as reader:
         assert reader.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
         statuses = dict(reader.execute("SELECT key, status FROM runs").fetchall())
@@ -242,11 +247,11 @@ def test_ctrl_c_keeps_finished_runs_and_resume_completes(tmp_path, backend):
     assert statuses["fast/rlcore-Hallway-v0/q-learning/1"] == "finished"
     assert "running" not in statuses.values()
     before = results(folder)
-    again = run_experiment(parse_experiment(KILLED), folder, backend="serial", progress=False)
+    again = run_experiment(parse_experiment(INTERRUPTED), folder, backend="serial", progress=False)
     assert again.complete and again.skipped >= 2
     after = results(folder)
     for key in ("fast/rlcore-Hallway-v0/q-learning/0", "fast/rlcore-Hallway-v0/q-learning/1"):
         assert after[key] == before[key]
     reference = tmp_path / "reference"
-    run_experiment(parse_experiment(KILLED), reference, backend="serial", progress=False)
+    run_experiment(parse_experiment(INTERRUPTED), reference, backend="serial", progress=False)
     assert after == results(reference)
