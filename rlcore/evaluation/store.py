@@ -366,7 +366,9 @@ class MetricWriter:
 def export_tensorboard(store: ResultsStore, folder: str | Path) -> list[Path]:
     """Write one TensorBoard event folder per run (needs the ``tensorboard`` package).
 
-    Scalars are the metrics table, with the metric name as the tag and the step as the step.
+    Scalars are the metrics table, with the metric name as the tag and the step (or, for
+    per-episode metrics without a step, the episode) as the step. Written with
+    tensorboard's own event-file writer, so neither torch nor TensorFlow is needed.
     """
     import importlib.util
 
@@ -374,16 +376,22 @@ def export_tensorboard(store: ResultsStore, folder: str | Path) -> list[Path]:
         raise RuntimeError(
             "TensorBoard export needs the tensorboard package: pip install tensorboard"
         )
-    from torch.utils.tensorboard import SummaryWriter  # tensorboard's own writer, via torch
+    from tensorboard.compat.proto.event_pb2 import Event
+    from tensorboard.compat.proto.summary_pb2 import Summary
+    from tensorboard.summary.writer.event_file_writer import EventFileWriter
 
     folder = Path(folder)
     written = []
     for run in store.runs():
         target = folder / f"run{run['id']:05d}"
-        writer = SummaryWriter(log_dir=str(target))
+        writer = EventFileWriter(str(target))
         for name in store.metric_names(run["id"]):
             for step, episode, value in store.metric_rows(run["id"], name):
-                writer.add_scalar(name, value, global_step=step if step is not None else episode)
+                summary = Summary(value=[Summary.Value(tag=name, simple_value=float(value))])
+                position = step if step is not None else episode
+                writer.add_event(
+                    Event(wall_time=time.time(), step=int(position or 0), summary=summary)
+                )
         writer.close()
         written.append(target)
     return written

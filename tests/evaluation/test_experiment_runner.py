@@ -213,7 +213,11 @@ INTERRUPTED = KILLED.replace("steps = 15000", "steps = 60000").replace(
 )
 
 INTERRUPTED_RUNNER = """
+import signal
 import sys
+# A shell that starts a job in the background sets SIGINT to "ignore" for it, and Python
+# keeps an ignored SIGINT; restore Ctrl-C's usual KeyboardInterrupt for this runner.
+signal.signal(signal.SIGINT, signal.default_int_handler)
 from rlcore.evaluation.experiment_file import load_experiment
 from rlcore.evaluation.runner import run_experiment
 result = run_experiment(load_experiment(sys.argv[1]), sys.argv[2], backend=sys.argv[3],

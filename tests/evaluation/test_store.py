@@ -88,17 +88,27 @@ def test_csv_and_monitor_export(tmp_path):
 
 @pytest.mark.skipif(importlib.util.find_spec("tensorboard") is None,
                     reason="tensorboard is not installed")
-def test_tensorboard_export(tmp_path):  # pragma: no cover - needs tensorboard
+def test_tensorboard_export(tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
     store, _, ids = _store(tmp_path)
     with store.writer(ids["r/0"]) as writer:
-        writer.log("eval/gap", 1.0, step=1)
-    (folder,) = export_tensorboard(store, tmp_path / "tb")
-    assert any(path.name.startswith("events.out.tfevents") for path in folder.iterdir())
+        writer.log("eval/gap", 0.25, step=7)
+        writer.log("eval/gap", 0.125, step=9)
+    folders = export_tensorboard(store, tmp_path / "tb")
+    events = EventAccumulator(str(folders[0]))
+    events.Reload()
+    scalars = [(event.step, event.value) for event in events.Scalars("eval/gap")]
+    assert scalars == [(7, 0.25), (9, 0.125)]
 
 
-def test_tensorboard_export_says_what_is_missing(tmp_path):
-    if importlib.util.find_spec("tensorboard") is not None:
-        pytest.skip("tensorboard is installed")
+def test_tensorboard_export_says_what_is_missing(tmp_path, monkeypatch):
+    real_find_spec = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util,
+        "find_spec",
+        lambda name, *args: None if name == "tensorboard" else real_find_spec(name, *args),
+    )
     store, _, _ = _store(tmp_path)
     with pytest.raises(RuntimeError, match="pip install tensorboard"):
         export_tensorboard(store, tmp_path / "tb")
