@@ -126,7 +126,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="a short smoke run")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--mabwiser-seeds", type=int, default=None,
+                        help="MABWiser seeds per regret cell (default 2: its loop is slow)")
     args = parser.parse_args()
+    requested = args.mabwiser_seeds
     if args.quick:
         args.mabwiser_decisions, args.online_decisions = 1000, 10_000
         args.batch_seeds, args.batch_horizon = 200, 500
@@ -135,6 +138,8 @@ def main() -> None:
         args.mabwiser_decisions, args.online_decisions = 10_000, 200_000
         args.batch_seeds, args.batch_horizon = 2000, 2000
         args.horizons, args.regret_seeds, args.mabwiser_seeds = [10_000, 100_000], 100, 2
+    if requested is not None:
+        args.mabwiser_seeds = requested
     print(f"10-armed Bernoulli bandit, means {np.round(MEANS, 3).tolist()}")
     speed_table(args)
     regret_table(args)
