@@ -17,6 +17,7 @@ from tqdm import tqdm
 
 from rlcore.tabular.exploration import EpsilonGreedy, choose, greedy_choice
 from rlcore.tabular.schedules import Constant
+from rlcore.tabular.simulator import direct_step
 from rlcore.tabular.stopping import StoppingRules, StopReason
 
 if TYPE_CHECKING:
@@ -148,7 +149,7 @@ def _loop(learner: TabularLearner, run: _Run) -> StopReason:  # noqa: C901 - the
     visits: list[list[int]] = learner.visits.tolist()
     sim = learner._simulator
     step_env: Callable[[int], tuple[Any, Any, bool, bool, Any]] = (
-        sim.step if sim is not None else learner.env.step
+        sim.step if sim is not None else direct_step(learner.env) or learner.env.step
     )
     select, bootstrap, reset = _selector(learner), learner._bootstrap, run.reset
     strategy, stream = learner.exploration, learner._stream

@@ -22,7 +22,7 @@ import scipy.sparse as sp
 from rlcore.envs import TabularEnv
 from rlcore.seeding import generator_from_state, generator_state
 
-__all__ = ["TabularSimulator", "fast_path_env"]
+__all__ = ["TabularSimulator", "direct_step", "fast_path_env"]
 
 _TRANSPARENT_WRAPPERS = (gym.wrappers.OrderEnforcing, gym.wrappers.PassiveEnvChecker)
 
@@ -37,6 +37,35 @@ def fast_path_env(env: gym.Env[Any, Any]) -> TabularEnv | None:
     while isinstance(current, _TRANSPARENT_WRAPPERS):
         current = current.env
     return current if isinstance(current, TabularEnv) else None
+
+
+def direct_step(env: gym.Env[Any, Any]) -> Callable[[Any], Any] | None:
+    """``env.step`` without the call frames of ``gymnasium.make``'s default wrappers.
+
+    For the chain TimeLimit(OrderEnforcing(PassiveEnvChecker(inner))) the result is the
+    same 5-tuple ``env.step`` returns: ``inner.step`` with the time limit counted on the
+    TimeLimit wrapper itself (so its state, which checkpoints save, stays right). The
+    order check is kept by the loop's own resets; the passive checker's first-step check
+    is skipped. Any other wrapper may change what a step returns: then None (use env.step).
+    """
+    limit: Any = env if isinstance(env, gym.wrappers.TimeLimit) else None
+    current: Any = limit.env if limit is not None else env
+    while isinstance(current, _TRANSPARENT_WRAPPERS):
+        current = current.env
+    if isinstance(current, gym.Wrapper):
+        return None
+    inner = current.step
+    if limit is None:
+        return inner
+
+    def step(action: Any) -> Any:
+        observation, reward, terminated, truncated, info = inner(action)
+        limit._elapsed_steps += 1
+        if limit._elapsed_steps >= limit._max_episode_steps:
+            truncated = True
+        return observation, reward, terminated, truncated, info
+
+    return step
 
 
 def _row_cumulative(matrix: sp.csr_matrix) -> np.ndarray:
