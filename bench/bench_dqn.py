@@ -29,19 +29,11 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import print_table
 
-ZOO = {
-    "learning_rate": 2.3e-3,
-    "batch_size": 64,
-    "buffer_size": 100_000,
-    "learning_starts": 1000,
-    "gamma": 0.99,
-    "target_update_interval": 10,
-    "train_freq": 256,
-    "gradient_steps": 128,
-    "exploration_fraction": 0.16,
-    "exploration_final_eps": 0.04,
-}
-ZOO_NET_ARCH = (256, 256)
+from rlcore.deep.config import ZOO_CARTPOLE
+
+# rl-zoo's CartPole-v1 settings: the library's one copy, split into SB3's keywords.
+ZOO = {k: v for k, v in ZOO_CARTPOLE.items() if k not in ("net_arch", "learning_rate_final")}
+ZOO_NET_ARCH = tuple(ZOO_CARTPOLE["net_arch"])
 SOLVED = 475.0
 ENV_ID = "CartPole-v1"
 
@@ -200,7 +192,7 @@ def main() -> None:
     steps = args.steps or (10_000 if args.quick else 50_000)
     seeds = args.seeds or (2 if args.quick else 5)
     every = args.eval_every or (2_500 if args.quick else 5_000)
-    rlcore_zoo = {**ZOO, "net_arch": ZOO_NET_ARCH, "loss": "huber", "learning_rate_final": None}
+    rlcore_zoo = {**ZOO_CARTPOLE, "loss": "huber"}
     runners = {
         "sb3": lambda seed: run_sb3(seed, steps, every),
         "rlcore-zoo": lambda seed: run_rlcore(seed, steps, every, rlcore_zoo),

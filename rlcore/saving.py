@@ -72,8 +72,14 @@ def save_file(
     atomic_write_bytes(path, _save_bytes(tensors, metadata=header))
 
 
-def load_file(path: str | os.PathLike[str]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Load what :func:`save_file` wrote: ``(arrays, metadata)``; never runs code from the file."""
+def load_file(
+    path: str | os.PathLike[str], *, holds: str | None = None
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Load what :func:`save_file` wrote: ``(arrays, metadata)``; never runs code from the file.
+
+    ``holds``: the class name the metadata's ``"class"`` must give, else a ValueError saying
+    what the file holds instead.
+    """
     data = Path(path).read_bytes()
     arrays = _load_bytes(data)
     # The safetensors layout: an 8-byte little-endian length, then a JSON header.
@@ -89,4 +95,6 @@ def load_file(path: str | os.PathLike[str]) -> tuple[dict[str, np.ndarray], dict
         raise ValueError(
             f"{os.fspath(path)!r} has format version {version!r}; expected {FORMAT_VERSION}"
         )
+    if holds is not None and metadata.get("class") != holds:
+        raise ValueError(f"{os.fspath(path)!r} holds a {metadata.get('class')!r}, not a {holds}")
     return arrays, metadata

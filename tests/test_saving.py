@@ -44,3 +44,11 @@ def test_foreign_files_and_missing_folders_are_refused(tmp_path):
         atomic_write_bytes(tmp_path / "missing" / "file", b"x")
     with pytest.raises(TypeError, match="dtype object"):
         save_file(tmp_path / "obj.safetensors", {"x": np.array([None])}, {})
+
+
+def test_holds_checks_the_saved_class(tmp_path):
+    path = tmp_path / "agent.safetensors"
+    save_file(path, {"q": np.zeros(2)}, {"class": "DQN"})
+    assert load_file(path, holds="DQN")[1]["class"] == "DQN"
+    with pytest.raises(ValueError, match="holds a 'DQN', not a FittedQ"):
+        load_file(path, holds="FittedQ")

@@ -129,11 +129,7 @@ def save_dqn(agent: Any, path: str | os.PathLike[str]) -> None:
 
 def load_dqn(cls: Any, path: str | os.PathLike[str], env: gym.Env[Any, Any] | None) -> Any:
     """Rebuild the DQN saved at ``path`` (see :func:`save_dqn`); runs no code from the file."""
-    arrays, metadata = load_file(path)
-    if metadata.get("class") != cls.__name__:
-        raise ValueError(
-            f"{os.fspath(path)!r} holds a {metadata.get('class')!r}, not a {cls.__name__}"
-        )
+    arrays, metadata = load_file(path, holds=cls.__name__)
     config = config_from_dict(metadata["config"])
     agent = cls(
         make_env(metadata["env"], env),

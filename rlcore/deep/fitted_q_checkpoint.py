@@ -77,11 +77,7 @@ def save_fitted_q(agent: Any, path: str | os.PathLike[str]) -> None:
 
 def load_fitted_q(cls: Any, path: str | os.PathLike[str], env: gym.Env[Any, Any] | None) -> Any:
     """Rebuild the FittedQ saved at ``path``; runs no code from the file."""
-    arrays, metadata = load_file(path)
-    if metadata.get("class") != cls.__name__:
-        raise ValueError(
-            f"{os.fspath(path)!r} holds a {metadata.get('class')!r}, not a {cls.__name__}"
-        )
+    arrays, metadata = load_file(path, holds=cls.__name__)
     settings = metadata["regressor"]
     regressor = MLPRegressor(
         settings["hidden"],

@@ -233,11 +233,7 @@ class ModelLearner:
     @classmethod
     def load(cls: type[LearnerT], path: str | os.PathLike[str], env: Any = None) -> LearnerT:
         """Load a learner saved by :meth:`save`; ``env`` continues it (default: by its id)."""
-        arrays, metadata = load_file(path)
-        if metadata.get("class") != cls.__name__:
-            raise ValueError(
-                f"{os.fspath(path)!r} holds a {metadata.get('class')!r}, not a {cls.__name__}"
-            )
+        arrays, metadata = load_file(path, holds=cls.__name__)
         if env is None and metadata.get("env_spec") is not None:
             env = gym.make(gym.envs.registration.EnvSpec.from_json(metadata["env_spec"]))
         if env is None:
