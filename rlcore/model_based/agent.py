@@ -197,11 +197,8 @@ class ModelBasedAgent(ModelLearner):
         self, observation: Any, action: Any, reward: float, next_observation: Any, terminated: bool
     ) -> dict[str, float]:
         """Count (s, a, r, s') and re-plan when due; return the TD error before re-planning."""
-        state = check_state(observation, self.num_states, "observation")
-        next_state = check_state(next_observation, self.num_states, "next_observation")
-        action = check_state(action, self.num_actions, "action")
-        bootstrap = 0.0 if terminated else self.gamma * float(self._q_values[next_state].max())
-        td_error = float(reward) + bootstrap - float(self._q_values[state, action])
+        state, action, next_state = self._checked_step(observation, action, next_observation)
+        td_error = self._td_error(state, action, reward, next_state, terminated)
         self.model.observe(state, action, reward, next_state, terminated=terminated)
         sweeps = self.replan() if self._replan_due(state, action) else 0
         return {"td_error": td_error, "planning_sweeps": float(sweeps)}

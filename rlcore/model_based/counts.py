@@ -44,8 +44,10 @@ def _check_count(value: Any, name: str) -> int:
 
 
 def _check_smoothing(smoothing: Any) -> float:
-    if isinstance(smoothing, bool) or not isinstance(smoothing, (int, float, np.floating)) or not (
-        0.0 <= float(smoothing) < float("inf")
+    if (
+        isinstance(smoothing, bool)
+        or not isinstance(smoothing, (int, float, np.floating))
+        or not (0.0 <= float(smoothing) < float("inf"))
     ):
         raise ValueError(f"smoothing must be a finite number >= 0; got {smoothing!r}")
     return float(smoothing)
@@ -195,8 +197,10 @@ class TransitionCounts:
                 f"counts of {self.num_states} states would need {entries} dense entries; "
                 "use count_matrix()"
             )
-        return self.count_matrix().toarray().reshape(
-            self.num_states, self.num_actions, self.num_states
+        return (
+            self.count_matrix()
+            .toarray()
+            .reshape(self.num_states, self.num_actions, self.num_states)
         )
 
     @property

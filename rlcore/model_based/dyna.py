@@ -35,7 +35,6 @@ from rlcore.model_based.learner import (
     check_finite,
     check_integer,
     check_number,
-    check_state,
 )
 from rlcore.tabular.exploration import EpsilonGreedy
 from rlcore.tabular.schedules import Schedule, as_schedule, schedule_from_dict, schedule_to_dict
@@ -126,9 +125,7 @@ class DynaQ(ModelLearner):
         self, observation: Any, action: Any, reward: float, next_observation: Any, terminated: bool
     ) -> dict[str, float]:
         """One real Q-learning update, then ``planning_steps`` from the model; the real TD error."""
-        state = check_state(observation, self.num_states, "observation")
-        next_state = check_state(next_observation, self.num_states, "next_observation")
-        action = check_state(action, self.num_actions, "action")
+        state, action, next_state = self._checked_step(observation, action, next_observation)
         if self.model.visit_count(state, action) == 0:
             self._observed_rows.append(state * self.num_actions + action)
         self.model.observe(state, action, reward, next_state, terminated=terminated)

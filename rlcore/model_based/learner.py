@@ -111,6 +111,7 @@ class ModelLearner:
     seed: int
     num_states: int
     num_actions: int
+    gamma: float
     model: TransitionCounts
     progress: EpisodeProgress
     explore_rng: np.random.Generator
@@ -138,6 +139,21 @@ class ModelLearner:
         raise NotImplementedError
 
     # -- the greedy policy and diagnostics ----------------------------------------------
+    def _checked_step(
+        self, observation: Any, action: Any, next_observation: Any
+    ) -> tuple[int, int, int]:
+        """(state, action, next_state) of one step, each checked against its space."""
+        state = check_state(observation, self.num_states, "observation")
+        next_state = check_state(next_observation, self.num_states, "next_observation")
+        return state, check_state(action, self.num_actions, "action"), next_state
+
+    def _td_error(
+        self, state: int, action: int, reward: float, next_state: int, terminated: bool
+    ) -> float:
+        """R + gamma max_a' Q(s', a') - Q(s, a) (no bootstrap through termination)."""
+        bootstrap = 0.0 if terminated else self.gamma * float(self._q_values[next_state].max())
+        return float(reward) + bootstrap - float(self._q_values[state, action])
+
     @property
     def q_values(self) -> np.ndarray:
         """Q(s, a), shape (S, A) (read-only view)."""

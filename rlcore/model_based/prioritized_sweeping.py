@@ -27,7 +27,6 @@ from rlcore.model_based.learner import (
     check_finite,
     check_integer,
     check_number,
-    check_state,
 )
 from rlcore.tabular.exploration import EpsilonGreedy
 from rlcore.tabular.schedules import Schedule, schedule_from_dict, schedule_to_dict
@@ -129,11 +128,8 @@ class PrioritizedSweeping(ModelLearner):
         self, observation: Any, action: Any, reward: float, next_observation: Any, terminated: bool
     ) -> dict[str, float]:
         """Count the step, queue (s, a), then sweep up to ``planning_steps`` backups."""
-        state = check_state(observation, self.num_states, "observation")
-        next_state = check_state(next_observation, self.num_states, "next_observation")
-        action = check_state(action, self.num_actions, "action")
-        bootstrap = 0.0 if terminated else self.gamma * float(self._q_values[next_state].max())
-        td_error = float(reward) + bootstrap - float(self._q_values[state, action])
+        state, action, next_state = self._checked_step(observation, action, next_observation)
+        td_error = self._td_error(state, action, reward, next_state, terminated)
         self.model.observe(state, action, reward, next_state, terminated=terminated)
         self._push(state * self.num_actions + action, abs(self.model_error(state, action)))
         backups = 0
