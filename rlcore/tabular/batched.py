@@ -29,13 +29,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from rlcore.envs import TabularEnv
 from rlcore.mdp import TabularMDP, value_iteration
 from rlcore.seeding import make_rng, spawn_seeds
 from rlcore.tabular.exploration import EpsilonGreedy, Greedy, as_exploration
 from rlcore.tabular.learners import LEARNERS, TabularLearner
 from rlcore.tabular.schedules import Constant, Schedule, VisitCount, as_schedule
-from rlcore.tabular.simulator import fast_path_env
-from rlcore.tabular.vectorized import ModelArrays, QTables, SeedStreams, choose, greedy
+from rlcore.tabular.simulator import TabularSimulator, fast_path_env
 
 __all__ = ["BatchedResult", "run_batched"]
 
@@ -145,103 +145,92 @@ class _Gaps:
 
 
 class _Batch:
-    """The N runs' state and one vectorized step of act -> sample -> update."""
+    """The N runs' arrays, advanced by the compiled kernel (:mod:`rlcore.tabular.kernel`)."""
 
     def __init__(
-        self, model: ModelArrays, seeds: np.ndarray, algorithm: str, q_init: float
+        self, mdp: TabularMDP, limit: int | None, seeds: np.ndarray, algorithm: str, q_init: float
     ) -> None:
-        num_seeds, num_states = seeds.size, model.num_states
+        from rlcore.tabular.kernel import ALGORITHMS, SeedStreams  # imports numba: lazily
+
+        num_seeds = seeds.size
+        simulator = TabularSimulator(TabularEnv(mdp, max_episode_steps=limit))
+        self.model = (
+            np.asarray(simulator.indptr, dtype=np.int64),
+            np.asarray(simulator.cumulative, dtype=np.float64),
+            np.asarray(simulator.next_states, dtype=np.int64),
+            np.asarray(simulator.entry_rewards, dtype=np.float64),
+            mdp.terminal.copy(),
+            np.cumsum(mdp.initial),
+        )
+        self.limit = -1 if limit is None else int(limit)
+        self.algorithm = ALGORITHMS[algorithm]
+        # Steps per kernel call and uniforms per stream: about 24 MB of episode records
+        # and 32 MB of buffered uniforms per stream, whatever N.
+        self.chunk = int(np.clip(2**20 // num_seeds, 16, 1024))
+        block = int(np.clip(2**22 // num_seeds, 64, 4096))
         pairs = [spawn_seeds(int(seed), 2) for seed in seeds]
-        self.explore = SeedStreams([make_rng(explore) for explore, _ in pairs])
-        self.env = SeedStreams([make_rng(env_seed) for _, env_seed in pairs])
-        self.model, self.algorithm = model, algorithm
-        self.q = QTables(num_seeds, num_states, model.num_actions, q_init)
-        self.visits = np.zeros(self.q.flat.size, dtype=np.int64)
-        self.base = np.arange(num_seeds, dtype=np.int64) * num_states
-        self.state = model.reset_states(self.env.take())
+        self.explore = SeedStreams([make_rng(explore) for explore, _ in pairs], block)
+        self.env = SeedStreams([make_rng(env_seed) for _, env_seed in pairs], block)
+        self.q = np.full((num_seeds, mdp.num_states, mdp.num_actions), float(q_init))
+        self.visits = np.zeros(self.q.shape, dtype=np.int64)
+        initial_cumulative = self.model[-1]
+        u = self.env.buffer[:, 0] * initial_cumulative[-1]  # each seed's first reset
+        self.state = np.minimum(
+            np.searchsorted(initial_cumulative, u, side="right"), mdp.num_states - 1
+        ).astype(np.int64)
+        self.env.position[:] = 1
+        self.step = np.zeros(num_seeds, dtype=np.int64)
+        self.pending = np.full(num_seeds, -1, dtype=np.int64)
         self.episode_return = np.zeros(num_seeds)
         self.episode_length = np.zeros(num_seeds, dtype=np.int64)
-        self.pending = np.full(num_seeds, -1, dtype=np.int64)
         self.episodes = np.zeros(num_seeds, dtype=np.int64)
         self.finished: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self.rate_table = np.array([np.nan])  # visit-count learning rates by count
 
-    def act(self, columns: list[np.ndarray], epsilon: float) -> np.ndarray:
-        if self.algorithm != "sarsa":
-            return choose(columns, epsilon, self.explore.take(), self.explore.take())
-        need = self.pending < 0
-        chosen = choose(columns, epsilon, self.explore.take(need), self.explore.take(need))
-        return np.where(need, chosen, self.pending)
+    def advance(self, target: int, learning_rate: Schedule, epsilon: Schedule, gamma: float) -> None:
+        """Run every seed up to step ``target``, ``chunk`` steps per kernel call."""
+        from rlcore.tabular.kernel import ENV_PER_STEP, EXPLORE_PER_STEP, run_seeds
 
-    def bootstrap(
-        self, columns: list[np.ndarray], terminated: np.ndarray, epsilon: float
-    ) -> np.ndarray:
-        if self.algorithm == "q_learning":
-            best = columns[0]
-            for column in columns[1:]:
-                best = np.maximum(best, column)
-            return best
-        if self.algorithm == "sarsa":
-            need = ~terminated
-            ahead = choose(columns, epsilon, self.explore.take(need), self.explore.take(need))
-            self.pending = np.where(need, ahead, -1)
-            value = columns[0]
-            for index, column in enumerate(columns[1:], start=1):
-                value = np.where(ahead == index, column, value)
-            return value
-        _, _, ties, count = greedy(columns, np.zeros(columns[0].size))
-        explore = epsilon / len(columns)
-        greedy_share = explore + (1.0 - epsilon) / count
-        value = np.zeros(columns[0].size)
-        for tie, column in zip(ties, columns, strict=True):  # left to right, as expected_value
-            value = value + np.where(tie, greedy_share, explore) * column
-        return value
+        num_seeds = self.step.size
+        while (start := int(self.step.min())) < target:
+            end = min(target, start + self.chunk)
+            epsilons = _schedule_values(epsilon, start, end + 1)
+            by_visits = isinstance(learning_rate, VisitCount)
+            if by_visits:
+                rates = self.visit_rates(learning_rate, int(self.visits.max()) + end - start)
+            else:
+                rates = _schedule_values(learning_rate, start, end)
+            capacity = num_seeds * (end - start)
+            ended_seed = np.empty(capacity, dtype=np.int64)
+            ended_return = np.empty(capacity)
+            ended_length = np.empty(capacity, dtype=np.int64)
+            while int(self.step.min()) < end:
+                ended = run_seeds(
+                    self.algorithm, end, self.step, start, epsilons, rates, by_visits, gamma,
+                    *self.model, self.limit, self.q, self.visits, self.state, self.pending,
+                    self.episode_return, self.episode_length,
+                    self.explore.buffer, self.explore.position,
+                    self.env.buffer, self.env.position,
+                    ended_seed, ended_return, ended_length,
+                )  # fmt: skip
+                if ended:
+                    seeds = ended_seed[:ended].copy()
+                    self.finished.append((seeds, ended_return[:ended].copy(),
+                                          ended_length[:ended].copy()))  # fmt: skip
+                    self.episodes += np.bincount(seeds, minlength=num_seeds)
+                self.explore.refill(EXPLORE_PER_STEP)
+                self.env.refill(ENV_PER_STEP)
 
-    def step(self, step: int, learning_rate: Schedule, epsilon: Schedule, gamma: float) -> None:
-        model = self.model
-        row_index = self.base + self.state
-        action = self.act(self.q.rows(row_index), epsilon(step))
-        next_state, reward = model.sample(self.state * model.num_actions + action, self.env)
-        terminated = model.terminal.take(next_state)
-        flat = row_index * model.num_actions + action
-        counts = self.visits.take(flat) + 1
-        self.visits[flat] = counts
-        if isinstance(learning_rate, VisitCount):
-            alpha: Any = self.visit_rates(learning_rate, counts)
-        else:
-            alpha = learning_rate(step)
-        value = self.bootstrap(self.q.rows(self.base + next_state), terminated, epsilon(step + 1))
-        target = reward + (gamma * (1.0 - terminated)) * value
-        self.q.flat[flat] = (1.0 - alpha) * self.q.flat.take(flat) + alpha * target
-        self.episode_return += reward
-        self.episode_length += 1
-        done = terminated
-        if model.max_episode_steps is not None:
-            done = terminated | (self.episode_length >= model.max_episode_steps)
-        self.state = next_state
-        if done.any():
-            self.end_episodes(done)
-
-    def visit_rates(self, schedule: VisitCount, counts: np.ndarray) -> np.ndarray:
-        """1 / n ** w by table lookup, the table filled by Python's pow as the schedule is."""
-        largest = int(counts.max())
+    def visit_rates(self, schedule: VisitCount, largest: int) -> np.ndarray:
+        """1 / n ** w for n up to ``largest``, filled by Python's pow as the schedule is."""
         if largest >= self.rate_table.size:
             size = max(2 * self.rate_table.size, largest + 1)
             extra = [schedule(0, n) for n in range(self.rate_table.size, size)]
             self.rate_table = np.concatenate([self.rate_table, extra])
-        return self.rate_table[counts]
-
-    def end_episodes(self, done: np.ndarray) -> None:
-        index = np.flatnonzero(done)
-        self.finished.append((index, self.episode_return[index], self.episode_length[index]))
-        self.state = np.where(done, self.model.reset_states(self.env.take(done)), self.state)
-        self.episode_return[index] = 0.0
-        self.episode_length[index] = 0
-        self.episodes[index] += 1
-        self.pending[index] = -1
+        return self.rate_table
 
     def per_seed(self) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
-        num_seeds = self.base.size
+        num_seeds = self.step.size
         if not self.finished:
             empty = tuple(np.zeros(0) for _ in range(num_seeds))
             return empty, tuple(np.zeros(0, dtype=np.int64) for _ in range(num_seeds))
@@ -250,6 +239,13 @@ class _Batch:
         order = np.argsort(index, kind="stable")
         cuts = np.cumsum(np.bincount(index, minlength=num_seeds))[:-1]
         return tuple(np.split(returns[order], cuts)), tuple(np.split(lengths[order], cuts))
+
+
+def _schedule_values(schedule: Schedule, start: int, end: int) -> np.ndarray:
+    """schedule(t) for t in [start, end), each value as the schedule computes it."""
+    if isinstance(schedule, Constant):
+        return np.full(end - start, float(schedule.value))
+    return np.array([schedule(t) for t in range(start, end)], dtype=np.float64)
 
 
 def run_batched(
@@ -289,15 +285,15 @@ def run_batched(
     epsilon_schedule = strategy.epsilon if isinstance(strategy, EpsilonGreedy) else Constant(0.0)
     if not 0.0 <= gamma <= 1.0:
         raise ValueError(f"gamma must be in [0, 1]; got {gamma!r}")
-    batch = _Batch(ModelArrays(mdp, limit), seed_array, algorithm, q_init)
+    batch = _Batch(mdp, limit, seed_array, algorithm, q_init)
     gaps = _Gaps(mdp, gamma, epsilon_optimal) if eval_every is not None else None
     episodes_at: list[np.ndarray] = []
-    for step in range(total_steps + 1):
-        if gaps is not None and step % eval_every == 0:  # type: ignore[operator]
-            gaps.record(step, batch.q.tables().argmax(axis=2))
+    if gaps is not None:
+        for target in range(0, total_steps + 1, eval_every):  # type: ignore[arg-type]
+            batch.advance(target, schedule, epsilon_schedule, float(gamma))
+            gaps.record(target, batch.q.argmax(axis=2))
             episodes_at.append(batch.episodes.copy())
-        if step < total_steps:
-            batch.step(step, schedule, epsilon_schedule, float(gamma))
+    batch.advance(total_steps, schedule, epsilon_schedule, float(gamma))
     return _result(batch, seed_array, mdp, total_steps, gaps, episodes_at)
 
 
@@ -319,7 +315,7 @@ def _result(
         first_step, first_episode = gaps.first(episodes_at)
     return BatchedResult(
         seeds=seeds,
-        q_values=batch.q.tables(),
+        q_values=batch.q.copy(),
         visits=batch.visits.reshape(shape),
         episode_returns=returns,
         episode_lengths=lengths,

@@ -1,0 +1,248 @@
+"""The compiled kernel of the batched mode: N tabular runs stepped over arrays, one seed at a time.
+
+:func:`run_seeds` advances every seed of a batch from its current step to a target step.
+The runs are independent, so the kernel takes them one after another (seed-major: one
+seed's Q-table stays in cache while it runs) and compiles to machine code with Numba;
+everything lives in arrays the caller owns (Q-tables (N, S, A), visit counts, states,
+episode counters), so a batch can be stopped at any step, inspected and continued.
+
+Each seed draws from two buffered uniform streams, rows of ``explore`` and ``env`` (N, B),
+read from ``explore_at`` / ``env_at``. A seed stops early when its buffer may run out
+within a step (at most four exploration uniforms and two env uniforms per step); the caller
+refills the buffers (:class:`SeedStreams`) and calls again. Within a step the kernel does
+the arithmetic of the single-run code, operation for operation and in the same order
+(IEEE double, no fused multiply-add, no reassociation), which makes each batched seed
+bit-identical to its single run:
+
+- action choice: :func:`rlcore.tabular.exploration.choose` (two uniforms: explore?, then
+  the random action ``floor(u * A)`` or the rank of the greedy tie ``floor(u * ties)``);
+- next state: :class:`rlcore.tabular.simulator.TabularSimulator` (one uniform for a
+  stochastic row scaled by the row's total, bisected in the row's cumulative sums);
+- reset: ``TabularEnv.reset``'s inversion of the start distribution (one uniform);
+- update: :func:`rlcore.tabular.updates.td_update`, ``(1 - alpha) q + alpha target``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["ALGORITHMS", "SeedStreams", "run_seeds"]
+
+#: Algorithm codes of the kernel.
+ALGORITHMS = {"q_learning": 0, "sarsa": 1, "expected_sarsa": 2}
+
+EXPLORE_PER_STEP = 4  # SARSA: the action after a truncation plus the next action
+ENV_PER_STEP = 2  # a stochastic transition plus a reset
+
+
+class SeedStreams:
+    """N uniform streams (one generator each) in an (N, B) buffer; each has its position."""
+
+    def __init__(self, rngs: list[np.random.Generator], block: int) -> None:
+        self.rngs = rngs
+        self.buffer = np.empty((len(rngs), block))
+        for rng, row in zip(rngs, self.buffer, strict=True):
+            rng.random(out=row)
+        self.position = np.zeros(len(rngs), dtype=np.int64)
+
+    def refill(self, need: int) -> None:
+        """Keep each stream's unread uniforms and top up every row with fewer than ``need``."""
+        block = self.buffer.shape[1]
+        for index in np.flatnonzero(self.position > block - need):
+            start = int(self.position[index])
+            row, left = self.buffer[index], block - start
+            row[:left] = row[start:]
+            self.rngs[index].random(out=row[left:])
+            self.position[index] = 0
+
+
+@njit(cache=True, nogil=True)
+def _u(index: int) -> np.uint64:
+    """``index`` as unsigned: indexing with it skips the negative-index wraparound."""
+    return np.uint64(index)
+
+
+@njit(cache=True, nogil=True)
+def _greedy(q: np.ndarray, row: int, num_actions: int, uniform: float) -> int:
+    """Greedy action in ``q[_u(row:row + A)]``, the tie of rank floor(uniform * ties) (greedy_choice)."""
+    best = q[_u(row)]
+    first = 0
+    count = 1
+    for action in range(1, num_actions):
+        value = q[_u(row + action)]
+        if value > best:
+            best, first, count = value, action, 1
+        elif value == best:
+            count += 1
+    if count == 1:
+        return first
+    rank = int(uniform * count)
+    for action in range(first, num_actions):
+        if q[_u(row + action)] == best:
+            if rank == 0:
+                return action
+            rank -= 1
+    return num_actions - 1  # not reached: rank < count
+
+
+@njit(cache=True, nogil=True)
+def _choose(
+    q: np.ndarray, row: int, num_actions: int, epsilon: float, u_explore: float, u_action: float
+) -> int:
+    """Epsilon-greedy from two uniforms (rlcore.tabular.exploration.choose)."""
+    if u_explore < epsilon:
+        return int(u_action * num_actions)
+    return _greedy(q, row, num_actions, u_action)
+
+
+@njit(cache=True, nogil=True)
+def _expected_value(q: np.ndarray, row: int, num_actions: int, epsilon: float) -> float:
+    """Sum over a of pi(a | s) Q(s, a) under epsilon-greedy, left to right (expected_value)."""
+    best = q[_u(row)]
+    for action in range(1, num_actions):
+        if q[_u(row + action)] > best:
+            best = q[_u(row + action)]
+    count = 0
+    for action in range(num_actions):
+        if q[_u(row + action)] == best:
+            count += 1
+    explore = epsilon / num_actions
+    greedy_share = explore + (1.0 - epsilon) / count
+    value = 0.0
+    for action in range(num_actions):
+        share = greedy_share if q[_u(row + action)] == best else explore
+        value = value + share * q[_u(row + action)]
+    return value
+
+
+@njit(cache=True, nogil=True)
+def _reset(initial_cumulative: np.ndarray, uniform: float) -> int:
+    """TabularEnv.reset: searchsorted(cumulative, u * total, side='right'), at most S - 1."""
+    u = uniform * initial_cumulative[-1]
+    low, high = 0, initial_cumulative.size
+    while low < high:  # bisect_right
+        middle = (low + high) // 2
+        if u < initial_cumulative[_u(middle)]:
+            high = middle
+        else:
+            low = middle + 1
+    return min(low, initial_cumulative.size - 1)
+
+
+@njit(cache=True, nogil=True)
+def run_seeds(  # noqa: C901, PLR0912, PLR0913, PLR0915 (one loop body, kept whole for speed)
+    algorithm: int,
+    target: int,
+    step: np.ndarray,
+    first_step: int,
+    epsilons: np.ndarray,
+    rates: np.ndarray,
+    rate_by_visits: bool,
+    gamma: float,
+    indptr: np.ndarray,
+    cumulative: np.ndarray,
+    next_states: np.ndarray,
+    entry_rewards: np.ndarray,
+    terminal: np.ndarray,
+    initial_cumulative: np.ndarray,
+    max_episode_steps: int,
+    q: np.ndarray,
+    visits: np.ndarray,
+    state: np.ndarray,
+    pending: np.ndarray,
+    episode_return: np.ndarray,
+    episode_length: np.ndarray,
+    explore: np.ndarray,
+    explore_at: np.ndarray,
+    env: np.ndarray,
+    env_at: np.ndarray,
+    ended_seed: np.ndarray,
+    ended_return: np.ndarray,
+    ended_length: np.ndarray,
+) -> int:
+    """Run every seed n from ``step[_u(n)]`` towards ``target``; return the episodes ended.
+
+    ``epsilons[_u(t - first_step)]`` is epsilon at step t (up to ``target``), ``rates`` the
+    learning rate at step t (indexed the same way) or, with ``rate_by_visits``, by the
+    visit count. Ended episodes go to ``ended_*`` (capacity at least N * (target - min step)).
+    A seed whose buffers run low stops early with ``step[_u(n)] < target``.
+    """
+    num_seeds, num_states, num_actions = q.shape
+    table_size = num_states * num_actions
+    q_flat, visits_flat = q.reshape(-1), visits.reshape(-1)
+    explore_flat, env_flat = explore.reshape(-1), env.reshape(-1)
+    block = explore.shape[1]
+    ended = 0
+    for n in range(num_seeds):
+        table = n * table_size  # offsets of seed n's table and buffers in the flat arrays
+        uniforms, taken = n * block, explore_at[_u(n)]
+        env_uniforms, env_taken = n * block, env_at[_u(n)]
+        s, ahead = state[_u(n)], pending[_u(n)]
+        total, length = episode_return[_u(n)], episode_length[_u(n)]
+        t = step[_u(n)]
+        while t < target:
+            if taken + 4 > block or env_taken + 2 > block:
+                break
+            epsilon = epsilons[_u(t - first_step)]
+            here = table + s * num_actions
+            if algorithm != 1 or ahead < 0:
+                u_explore = explore_flat[_u(uniforms + taken)]
+                u_action = explore_flat[_u(uniforms + taken + 1)]
+                action = _choose(q_flat, here, num_actions, epsilon, u_explore, u_action)
+                taken += 2
+            else:
+                action = ahead
+            row = s * num_actions + action
+            low, high = indptr[_u(row)], indptr[_u(row + 1)]
+            if high - low == 1:
+                position = low
+            else:
+                u = env_flat[_u(env_uniforms + env_taken)] * cumulative[_u(high - 1)]
+                env_taken += 1
+                position = low  # bisect_right in the row: low + the entries <= u
+                for entry in range(low, high):
+                    position += cumulative[_u(entry)] <= u
+                position = min(position, high - 1)
+            next_state = next_states[_u(position)]
+            reward = entry_rewards[_u(position)]
+            terminated = terminal[_u(next_state)]
+            pair = here + action
+            count = visits_flat[_u(pair)] + 1
+            visits_flat[_u(pair)] = count
+            alpha = rates[_u(count)] if rate_by_visits else rates[_u(t - first_step)]
+            there = table + next_state * num_actions
+            next_epsilon = epsilons[_u(t + 1 - first_step)]
+            if algorithm == 0:
+                value = q_flat[_u(there)]
+                for other in range(1, num_actions):
+                    candidate = q_flat[_u(there + other)]
+                    value = candidate if candidate > value else value
+            elif algorithm == 1:
+                if terminated:
+                    ahead = -1
+                    value = 0.0
+                else:
+                    u_explore = explore_flat[_u(uniforms + taken)]
+                    u_action = explore_flat[_u(uniforms + taken + 1)]
+                    ahead = _choose(q_flat, there, num_actions, next_epsilon, u_explore, u_action)
+                    taken += 2
+                    value = q_flat[_u(there + ahead)]
+            else:
+                value = _expected_value(q_flat, there, num_actions, next_epsilon)
+            target_value = reward + (gamma * (0.0 if terminated else 1.0)) * value
+            q_flat[_u(pair)] = (1.0 - alpha) * q_flat[_u(pair)] + alpha * target_value
+            total += reward
+            length += 1
+            t += 1
+            s = next_state
+            if terminated or (max_episode_steps > 0 and length >= max_episode_steps):
+                ended_seed[_u(ended)], ended_return[_u(ended)], ended_length[_u(ended)] = n, total, length
+                ended += 1
+                s = _reset(initial_cumulative, env_flat[_u(env_uniforms + env_taken)])
+                env_taken += 1
+                total, length, ahead = 0.0, 0, -1
+        state[_u(n)], pending[_u(n)] = s, ahead
+        episode_return[_u(n)], episode_length[_u(n)] = total, length
+        explore_at[_u(n)], env_at[_u(n)], step[_u(n)] = taken, env_taken, t
+    return ended
