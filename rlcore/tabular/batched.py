@@ -150,7 +150,7 @@ class _Batch:
     def __init__(
         self, mdp: TabularMDP, limit: int | None, seeds: np.ndarray, algorithm: str, q_init: float
     ) -> None:
-        from rlcore.tabular.kernel import ALGORITHMS, SeedStreams  # imports numba: lazily
+        from rlcore.tabular.kernel import SeedStreams, compiled_kernel  # imports numba: lazily
 
         num_seeds = seeds.size
         simulator = TabularSimulator(TabularEnv(mdp, max_episode_steps=limit))
@@ -163,7 +163,7 @@ class _Batch:
             np.cumsum(mdp.initial),
         )
         self.limit = -1 if limit is None else int(limit)
-        self.algorithm = ALGORITHMS[algorithm]
+        self.kernel = compiled_kernel(algorithm, mdp.num_actions)
         # Steps per kernel call and uniforms per stream: about 24 MB of episode records
         # and 32 MB of buffered uniforms per stream, whatever N.
         self.chunk = int(np.clip(2**20 // num_seeds, 16, 1024))
@@ -189,7 +189,7 @@ class _Batch:
 
     def advance(self, target: int, learning_rate: Schedule, epsilon: Schedule, gamma: float) -> None:
         """Run every seed up to step ``target``, ``chunk`` steps per kernel call."""
-        from rlcore.tabular.kernel import ENV_PER_STEP, EXPLORE_PER_STEP, run_seeds
+        from rlcore.tabular.kernel import ENV_PER_STEP, EXPLORE_PER_STEP
 
         num_seeds = self.step.size
         while (start := int(self.step.min())) < target:
@@ -205,8 +205,8 @@ class _Batch:
             ended_return = np.empty(capacity)
             ended_length = np.empty(capacity, dtype=np.int64)
             while int(self.step.min()) < end:
-                ended = run_seeds(
-                    self.algorithm, end, self.step, start, epsilons, rates, by_visits, gamma,
+                ended = self.kernel(
+                    end, self.step, start, epsilons, rates, by_visits, gamma,
                     *self.model, self.limit, self.q, self.visits, self.state, self.pending,
                     self.episode_return, self.episode_length,
                     self.explore.buffer, self.explore.position,

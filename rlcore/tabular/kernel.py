@@ -24,10 +24,13 @@ bit-identical to its single run:
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
+
 import numpy as np
 from numba import njit
 
-__all__ = ["ALGORITHMS", "SeedStreams", "run_seeds"]
+__all__ = ["ALGORITHMS", "SeedStreams", "compiled_kernel"]
 
 #: Algorithm codes of the kernel.
 ALGORITHMS = {"q_learning": 0, "sarsa": 1, "expected_sarsa": 2}
@@ -130,119 +133,129 @@ def _reset(initial_cumulative: np.ndarray, uniform: float) -> int:
     return min(low, initial_cumulative.size - 1)
 
 
-@njit(cache=True, nogil=True)
-def run_seeds(  # noqa: C901, PLR0912, PLR0913, PLR0915 (one loop body, kept whole for speed)
-    algorithm: int,
-    target: int,
-    step: np.ndarray,
-    first_step: int,
-    epsilons: np.ndarray,
-    rates: np.ndarray,
-    rate_by_visits: bool,
-    gamma: float,
-    indptr: np.ndarray,
-    cumulative: np.ndarray,
-    next_states: np.ndarray,
-    entry_rewards: np.ndarray,
-    terminal: np.ndarray,
-    initial_cumulative: np.ndarray,
-    max_episode_steps: int,
-    q: np.ndarray,
-    visits: np.ndarray,
-    state: np.ndarray,
-    pending: np.ndarray,
-    episode_return: np.ndarray,
-    episode_length: np.ndarray,
-    explore: np.ndarray,
-    explore_at: np.ndarray,
-    env: np.ndarray,
-    env_at: np.ndarray,
-    ended_seed: np.ndarray,
-    ended_return: np.ndarray,
-    ended_length: np.ndarray,
-) -> int:
-    """Run every seed n from ``step[_u(n)]`` towards ``target``; return the episodes ended.
+@functools.cache
+def compiled_kernel(algorithm: str, num_actions: int) -> Callable[..., int]:
+    """The kernel for one learner and A actions, compiled once (and cached on disk).
 
-    ``epsilons[_u(t - first_step)]`` is epsilon at step t (up to ``target``), ``rates`` the
-    learning rate at step t (indexed the same way) or, with ``rate_by_visits``, by the
-    visit count. Ended episodes go to ``ended_*`` (capacity at least N * (target - min step)).
-    A seed whose buffers run low stops early with ``step[_u(n)] < target``.
+    Both are constants of the compiled code: no branch on the learner inside the loop, and
+    loops over the A actions fully unrolled.
     """
-    num_seeds, num_states, num_actions = q.shape
-    table_size = num_states * num_actions
-    q_flat, visits_flat = q.reshape(-1), visits.reshape(-1)
-    explore_flat, env_flat = explore.reshape(-1), env.reshape(-1)
-    block = explore.shape[1]
-    ended = 0
-    for n in range(num_seeds):
-        table = n * table_size  # offsets of seed n's table and buffers in the flat arrays
-        uniforms, taken = n * block, explore_at[_u(n)]
-        env_uniforms, env_taken = n * block, env_at[_u(n)]
-        s, ahead = state[_u(n)], pending[_u(n)]
-        total, length = episode_return[_u(n)], episode_length[_u(n)]
-        t = step[_u(n)]
-        while t < target:
-            if taken + 4 > block or env_taken + 2 > block:
-                break
-            epsilon = epsilons[_u(t - first_step)]
-            here = table + s * num_actions
-            if algorithm != 1 or ahead < 0:
-                u_explore = explore_flat[_u(uniforms + taken)]
-                u_action = explore_flat[_u(uniforms + taken + 1)]
-                action = _choose(q_flat, here, num_actions, epsilon, u_explore, u_action)
-                taken += 2
-            else:
-                action = ahead
-            row = s * num_actions + action
-            low, high = indptr[_u(row)], indptr[_u(row + 1)]
-            if high - low == 1:
-                position = low
-            else:
-                u = env_flat[_u(env_uniforms + env_taken)] * cumulative[_u(high - 1)]
-                env_taken += 1
-                position = low  # bisect_right in the row: low + the entries <= u
-                for entry in range(low, high):
-                    position += cumulative[_u(entry)] <= u
-                position = min(position, high - 1)
-            next_state = next_states[_u(position)]
-            reward = entry_rewards[_u(position)]
-            terminated = terminal[_u(next_state)]
-            pair = here + action
-            count = visits_flat[_u(pair)] + 1
-            visits_flat[_u(pair)] = count
-            alpha = rates[_u(count)] if rate_by_visits else rates[_u(t - first_step)]
-            there = table + next_state * num_actions
-            next_epsilon = epsilons[_u(t + 1 - first_step)]
-            if algorithm == 0:
-                value = q_flat[_u(there)]
-                for other in range(1, num_actions):
-                    candidate = q_flat[_u(there + other)]
-                    value = candidate if candidate > value else value
-            elif algorithm == 1:
-                if terminated:
-                    ahead = -1
-                    value = 0.0
-                else:
+    code = ALGORITHMS[algorithm]
+
+    @njit(cache=True, nogil=True)
+    def run_seeds(  # noqa: PLR0913 (the batch's arrays, passed as they are)
+        target: int,
+        step: np.ndarray,
+        first_step: int,
+        epsilons: np.ndarray,
+        rates: np.ndarray,
+        rate_by_visits: bool,
+        gamma: float,
+        indptr: np.ndarray,
+        cumulative: np.ndarray,
+        next_states: np.ndarray,
+        entry_rewards: np.ndarray,
+        terminal: np.ndarray,
+        initial_cumulative: np.ndarray,
+        max_episode_steps: int,
+        q: np.ndarray,
+        visits: np.ndarray,
+        state: np.ndarray,
+        pending: np.ndarray,
+        episode_return: np.ndarray,
+        episode_length: np.ndarray,
+        explore: np.ndarray,
+        explore_at: np.ndarray,
+        env: np.ndarray,
+        env_at: np.ndarray,
+        ended_seed: np.ndarray,
+        ended_return: np.ndarray,
+        ended_length: np.ndarray,
+    ) -> int:
+        """Run every seed n from ``step[n]`` towards ``target``; return the episodes ended.
+
+        ``epsilons[t - first_step]`` is epsilon at step t (up to ``target``), ``rates`` the
+        learning rate at step t (indexed the same way) or, with ``rate_by_visits``, by the
+        visit count. Ended episodes go to ``ended_*`` (room for N * (target - first_step)).
+        A seed whose buffers run low stops early, with ``step[n] < target``.
+        """
+        num_seeds, num_states = q.shape[0], q.shape[1]
+        table_size = num_states * num_actions
+        q_flat, visits_flat = q.reshape(-1), visits.reshape(-1)
+        explore_flat, env_flat = explore.reshape(-1), env.reshape(-1)
+        block = explore.shape[1]
+        ended = 0
+        for n in range(num_seeds):
+            table = n * table_size  # offsets of seed n's table and buffers in the flat arrays
+            uniforms, taken = n * block, explore_at[_u(n)]
+            env_uniforms, env_taken = n * block, env_at[_u(n)]
+            s, ahead = state[_u(n)], pending[_u(n)]
+            total, length = episode_return[_u(n)], episode_length[_u(n)]
+            t = step[_u(n)]
+            while t < target:
+                if taken + 4 > block or env_taken + 2 > block:
+                    break
+                epsilon = epsilons[_u(t - first_step)]
+                here = table + s * num_actions
+                if code != 1 or ahead < 0:
                     u_explore = explore_flat[_u(uniforms + taken)]
                     u_action = explore_flat[_u(uniforms + taken + 1)]
-                    ahead = _choose(q_flat, there, num_actions, next_epsilon, u_explore, u_action)
+                    action = _choose(q_flat, here, num_actions, epsilon, u_explore, u_action)
                     taken += 2
-                    value = q_flat[_u(there + ahead)]
-            else:
-                value = _expected_value(q_flat, there, num_actions, next_epsilon)
-            target_value = reward + (gamma * (0.0 if terminated else 1.0)) * value
-            q_flat[_u(pair)] = (1.0 - alpha) * q_flat[_u(pair)] + alpha * target_value
-            total += reward
-            length += 1
-            t += 1
-            s = next_state
-            if terminated or (max_episode_steps > 0 and length >= max_episode_steps):
-                ended_seed[_u(ended)], ended_return[_u(ended)], ended_length[_u(ended)] = n, total, length
-                ended += 1
-                s = _reset(initial_cumulative, env_flat[_u(env_uniforms + env_taken)])
-                env_taken += 1
-                total, length, ahead = 0.0, 0, -1
-        state[_u(n)], pending[_u(n)] = s, ahead
-        episode_return[_u(n)], episode_length[_u(n)] = total, length
-        explore_at[_u(n)], env_at[_u(n)], step[_u(n)] = taken, env_taken, t
-    return ended
+                else:
+                    action = ahead
+                row = s * num_actions + action
+                low, high = indptr[_u(row)], indptr[_u(row + 1)]
+                if high - low == 1:
+                    position = low
+                else:
+                    u = env_flat[_u(env_uniforms + env_taken)] * cumulative[_u(high - 1)]
+                    env_taken += 1
+                    position = low  # bisect_right in the row: low + the entries <= u
+                    for entry in range(low, high):
+                        position += cumulative[_u(entry)] <= u
+                    position = min(position, high - 1)
+                next_state = next_states[_u(position)]
+                reward = entry_rewards[_u(position)]
+                terminated = terminal[_u(next_state)]
+                pair = here + action
+                count = visits_flat[_u(pair)] + 1
+                visits_flat[_u(pair)] = count
+                alpha = rates[_u(count)] if rate_by_visits else rates[_u(t - first_step)]
+                there = table + next_state * num_actions
+                next_epsilon = epsilons[_u(t + 1 - first_step)]
+                if code == 0:
+                    value = q_flat[_u(there)]
+                    for other in range(1, num_actions):
+                        candidate = q_flat[_u(there + other)]
+                        value = candidate if candidate > value else value
+                elif code == 1:
+                    if terminated:
+                        ahead = -1
+                        value = 0.0
+                    else:
+                        u_explore = explore_flat[_u(uniforms + taken)]
+                        u_action = explore_flat[_u(uniforms + taken + 1)]
+                        ahead = _choose(q_flat, there, num_actions, next_epsilon, u_explore, u_action)
+                        taken += 2
+                        value = q_flat[_u(there + ahead)]
+                else:
+                    value = _expected_value(q_flat, there, num_actions, next_epsilon)
+                target_value = reward + (gamma * (0.0 if terminated else 1.0)) * value
+                q_flat[_u(pair)] = (1.0 - alpha) * q_flat[_u(pair)] + alpha * target_value
+                total += reward
+                length += 1
+                t += 1
+                s = next_state
+                if terminated or (max_episode_steps > 0 and length >= max_episode_steps):
+                    ended_seed[_u(ended)], ended_return[_u(ended)], ended_length[_u(ended)] = n, total, length
+                    ended += 1
+                    s = _reset(initial_cumulative, env_flat[_u(env_uniforms + env_taken)])
+                    env_taken += 1
+                    total, length, ahead = 0.0, 0, -1
+            state[_u(n)], pending[_u(n)] = s, ahead
+            episode_return[_u(n)], episode_length[_u(n)] = total, length
+            explore_at[_u(n)], env_at[_u(n)], step[_u(n)] = taken, env_taken, t
+        return ended
+
+    return run_seeds  # type: ignore[no-any-return]
