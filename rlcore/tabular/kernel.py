@@ -60,13 +60,13 @@ class SeedStreams:
             self.position[index] = 0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _u(index: int) -> np.uint64:
     """``index`` as unsigned: indexing with it skips the negative-index wraparound."""
     return np.uint64(index)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _greedy(q: np.ndarray, row: int, num_actions: int, uniform: float) -> int:
     """Greedy action in ``q[_u(row:row + A)]``, the tie of rank floor(uniform * ties) (greedy_choice)."""
     best = q[_u(row)]
@@ -89,7 +89,7 @@ def _greedy(q: np.ndarray, row: int, num_actions: int, uniform: float) -> int:
     return num_actions - 1  # not reached: rank < count
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _choose(
     q: np.ndarray, row: int, num_actions: int, epsilon: float, u_explore: float, u_action: float
 ) -> int:
@@ -99,7 +99,7 @@ def _choose(
     return _greedy(q, row, num_actions, u_action)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _expected_value(q: np.ndarray, row: int, num_actions: int, epsilon: float) -> float:
     """Sum over a of pi(a | s) Q(s, a) under epsilon-greedy, left to right (expected_value)."""
     best = q[_u(row)]
@@ -119,7 +119,7 @@ def _expected_value(q: np.ndarray, row: int, num_actions: int, epsilon: float) -
     return value
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _reset(initial_cumulative: np.ndarray, uniform: float) -> int:
     """TabularEnv.reset: searchsorted(cumulative, u * total, side='right'), at most S - 1."""
     u = uniform * initial_cumulative[-1]
