@@ -66,9 +66,39 @@ def _u(index: int) -> np.uint64:
     return np.uint64(index)
 
 
+def _tie_table(width: int) -> np.ndarray:
+    """T[mask, k]: the k-th set bit of ``mask`` (k < popcount), T[mask, width]: popcount."""
+    table = np.zeros((2**width, width + 1), dtype=np.int64)
+    for mask in range(2**width):
+        bits = [bit for bit in range(width) if mask >> bit & 1]
+        table[mask, : len(bits)] = bits
+        table[mask, width] = len(bits)
+    return table
+
+
+#: For rows of at most TIE_WIDTH actions, the k-th of several ties is one lookup in TIES.
+TIE_WIDTH = 8
+TIES = _tie_table(TIE_WIDTH)
+
+
 @njit(cache=True, nogil=True, inline="always")
 def _greedy(q: np.ndarray, row: int, num_actions: int, uniform: float) -> int:
-    """Greedy action in ``q[_u(row:row + A)]``, the tie of rank floor(uniform * ties) (greedy_choice)."""
+    """Greedy action in ``q[row : row + A]``: the tie of rank floor(uniform * ties).
+
+    As greedy_choice: one maximum is returned as it is; among several (a table starts
+    with all ties), the rank's tie is read from :data:`TIES` by the ties' bit mask rather
+    than found by a loop whose exit the CPU cannot predict.
+    """
+    if num_actions <= TIE_WIDTH:
+        best = q[_u(row)]
+        mask = 1  # bit a set when action a ties for the maximum so far
+        for action in range(1, num_actions):
+            value = q[_u(row + action)]
+            if value > best:
+                best, mask = value, 1 << action
+            elif value == best:
+                mask |= 1 << action
+        return TIES[_u(mask), _u(int(uniform * TIES[_u(mask), TIE_WIDTH]))]
     best = q[_u(row)]
     first = 0
     count = 1
