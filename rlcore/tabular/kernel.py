@@ -138,8 +138,7 @@ def _expected_value(q: np.ndarray, row: int, num_actions: int, epsilon: float) -
             best = q[_u(row + action)]
     count = 0
     for action in range(num_actions):
-        if q[_u(row + action)] == best:
-            count += 1
+        count += q[_u(row + action)] == best
     explore = epsilon / num_actions
     greedy_share = explore + (1.0 - epsilon) / count
     value = 0.0
