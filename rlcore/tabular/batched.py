@@ -1,13 +1,18 @@
 """Many seeds at once: N independent runs of one tabular learner on a TabularMDP, as arrays.
 
-:func:`run_batched` steps N agents together: one vectorized operation chooses N actions,
-samples N next states from the model and applies N updates. Seed i of the batch is exactly
+:func:`run_batched` keeps the N runs in arrays (Q-tables and visit counts (N, S, A),
+states, episode counters) and advances them with a kernel compiled by Numba
+(:mod:`rlcore.tabular.kernel`), a chunk of steps per call. Seed i of the batch is exactly
 the single run ``QLearning(env, ..., seed=seeds[i]).learn(total_steps)``: the same streams
 (the exploration stream and the env generator that the first ``reset(seed=...)`` makes,
 see :mod:`rlcore.tabular.learners`), consumed in the same order, with the same arithmetic.
 So for every seed, not only for N = 1, the batch gives bit for bit the single run's
-Q-table and episode returns (tested for Q-learning, SARSA and expected SARSA with constant
-and visit-count learning rates).
+Q-table, visit counts and episode returns and lengths (tested for Q-learning, SARSA and
+expected SARSA, constant and scheduled rates, 2 to 10 actions).
+
+The kernel is compiled on first use for each learner and number of actions (about a
+second each) and cached on disk (Numba's ``cache=True``: in the package's ``__pycache__``,
+or Numba's user cache folder where that is read-only); later processes load it.
 
 Supported: epsilon-greedy (constant or scheduled epsilon) and greedy exploration, every
 learning-rate schedule; the env is an rlcore TabularEnv (its ``max_episode_steps`` is kept)
@@ -38,6 +43,12 @@ from rlcore.tabular.schedules import Constant, Schedule, VisitCount, as_schedule
 from rlcore.tabular.simulator import TabularSimulator, fast_path_env
 
 __all__ = ["BatchedResult", "run_batched"]
+
+#: Buffered uniforms per stream, shared out among the seeds (32 MB: at most 4096 a seed).
+STREAM_UNIFORMS = 2**22
+#: Room for episode records per kernel call (24 MB, touched only as episodes end): with
+#: at most one episode a step, this sets the steps per call (at most 1024).
+EPISODE_RECORDS = 2**20
 
 
 @dataclass(frozen=True)
@@ -162,12 +173,10 @@ class _Batch:
             mdp.terminal.copy(),
             np.cumsum(mdp.initial),
         )
-        self.limit = -1 if limit is None else int(limit)
+        self.limit = 0 if limit is None else int(limit)  # the kernel reads 0 as no limit
         self.kernel = compiled_kernel(algorithm, mdp.num_actions)
-        # Steps per kernel call and uniforms per stream: about 24 MB of episode records
-        # and 32 MB of buffered uniforms per stream, whatever N.
-        self.chunk = int(np.clip(2**20 // num_seeds, 16, 1024))
-        block = int(np.clip(2**22 // num_seeds, 64, 4096))
+        self.chunk = int(np.clip(EPISODE_RECORDS // num_seeds, 1, 1024))  # steps per call
+        block = int(np.clip(STREAM_UNIFORMS // num_seeds, 8, 4096))
         pairs = [spawn_seeds(int(seed), 2) for seed in seeds]
         self.explore = SeedStreams([make_rng(explore) for explore, _ in pairs], block)
         self.env = SeedStreams([make_rng(env_seed) for _, env_seed in pairs], block)
@@ -187,7 +196,9 @@ class _Batch:
         self.finished: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self.rate_table = np.array([np.nan])  # visit-count learning rates by count
 
-    def advance(self, target: int, learning_rate: Schedule, epsilon: Schedule, gamma: float) -> None:
+    def advance(
+        self, target: int, learning_rate: Schedule, epsilon: Schedule, gamma: float
+    ) -> None:
         """Run every seed up to step ``target``, ``chunk`` steps per kernel call."""
         from rlcore.tabular.kernel import ENV_PER_STEP, EXPLORE_PER_STEP
 
@@ -196,7 +207,7 @@ class _Batch:
             end = min(target, start + self.chunk)
             epsilons = _schedule_values(epsilon, start, end + 1)
             by_visits = isinstance(learning_rate, VisitCount)
-            if by_visits:
+            if isinstance(learning_rate, VisitCount):
                 rates = self.visit_rates(learning_rate, int(self.visits.max()) + end - start)
             else:
                 rates = _schedule_values(learning_rate, start, end)

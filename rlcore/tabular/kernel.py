@@ -1,25 +1,32 @@
-"""The compiled kernel of the batched mode: N tabular runs stepped over arrays, one seed at a time.
+"""The compiled kernel of the batched mode: N tabular runs stepped over arrays, seed by seed.
 
-:func:`run_seeds` advances every seed of a batch from its current step to a target step.
-The runs are independent, so the kernel takes them one after another (seed-major: one
-seed's Q-table stays in cache while it runs) and compiles to machine code with Numba;
-everything lives in arrays the caller owns (Q-tables (N, S, A), visit counts, states,
-episode counters), so a batch can be stopped at any step, inspected and continued.
+:func:`compiled_kernel` returns ``run_seeds``, which advances every seed of a batch from its
+current step towards a target step. The runs are independent, so it takes them one after
+another (seed-major: one seed's Q-table stays in the CPU's cache while it runs), compiled
+to machine code by Numba for one learner and one number of actions A (constants of the
+compiled loop). Everything lives in arrays the caller owns: Q-tables and visit counts
+(N, S, A), states, episode counters, so a batch can be stopped at any step, inspected and
+continued.
 
-Each seed draws from two buffered uniform streams, rows of ``explore`` and ``env`` (N, B),
-read from ``explore_at`` / ``env_at``. A seed stops early when its buffer may run out
-within a step (at most four exploration uniforms and two env uniforms per step); the caller
-refills the buffers (:class:`SeedStreams`) and calls again. Within a step the kernel does
-the arithmetic of the single-run code, operation for operation and in the same order
-(IEEE double, no fused multiply-add, no reassociation), which makes each batched seed
-bit-identical to its single run:
+Each seed draws from two buffered uniform streams, rows of ``explore`` and ``env`` (N, B)
+read from positions ``explore_at`` and ``env_at``. A seed stops early when a step might run
+its buffers out (at most four exploration uniforms and two env uniforms per step); the
+caller refills them (:meth:`SeedStreams.refill`) and calls again. Within a step the kernel
+does the arithmetic of the single-run code, operation for operation and in the same order
+(IEEE doubles; Numba neither fuses multiply-adds nor reassociates without ``fastmath``),
+which makes each batched seed bit-identical to its single run:
 
-- action choice: :func:`rlcore.tabular.exploration.choose` (two uniforms: explore?, then
-  the random action ``floor(u * A)`` or the rank of the greedy tie ``floor(u * ties)``);
+- action: :func:`rlcore.tabular.exploration.choose` (two uniforms: explore when the first is
+  below epsilon, then action ``floor(u * A)``, else the tie of rank ``floor(u * ties)``);
 - next state: :class:`rlcore.tabular.simulator.TabularSimulator` (one uniform for a
-  stochastic row scaled by the row's total, bisected in the row's cumulative sums);
+  stochastic row, scaled by the row's total and bisected in its cumulative sums);
 - reset: ``TabularEnv.reset``'s inversion of the start distribution (one uniform);
 - update: :func:`rlcore.tabular.updates.td_update`, ``(1 - alpha) q + alpha target``.
+
+Indices in the loop are cast to unsigned (:func:`_u`), which spares every array access
+Numba's negative-index wraparound; greedy ties are resolved by a table lookup (:data:`TIES`)
+instead of a loop whose exit the CPU cannot predict. Both were measured (bench_tabular.py):
+together with the constant learner and A they took a step from 58 to 22 ns.
 """
 
 from __future__ import annotations
@@ -32,11 +39,11 @@ from numba import njit
 
 __all__ = ["ALGORITHMS", "SeedStreams", "compiled_kernel"]
 
-#: Algorithm codes of the kernel.
+#: The learners the kernel knows, by their LEARNERS names.
 ALGORITHMS = {"q_learning": 0, "sarsa": 1, "expected_sarsa": 2}
 
-EXPLORE_PER_STEP = 4  # SARSA: the action after a truncation plus the next action
-ENV_PER_STEP = 2  # a stochastic transition plus a reset
+EXPLORE_PER_STEP = 4  # at most: SARSA's action after a truncation, then the next action
+ENV_PER_STEP = 2  # at most: a stochastic transition, then a reset
 
 
 class SeedStreams:
@@ -163,7 +170,7 @@ def _reset(initial_cumulative: np.ndarray, uniform: float) -> int:
 
 
 @functools.cache
-def compiled_kernel(algorithm: str, num_actions: int) -> Callable[..., int]:
+def compiled_kernel(algorithm: str, num_actions: int) -> Callable[..., int]:  # noqa: C901
     """The kernel for one learner and A actions, compiled once (and cached on disk).
 
     Both are constants of the compiled code: no branch on the learner inside the loop, and
@@ -172,7 +179,7 @@ def compiled_kernel(algorithm: str, num_actions: int) -> Callable[..., int]:
     code = ALGORITHMS[algorithm]
 
     @njit(cache=True, nogil=True)
-    def run_seeds(  # noqa: PLR0913 (the batch's arrays, passed as they are)
+    def run_seeds(
         target: int,
         step: np.ndarray,
         first_step: int,
@@ -203,9 +210,10 @@ def compiled_kernel(algorithm: str, num_actions: int) -> Callable[..., int]:
     ) -> int:
         """Run every seed n from ``step[n]`` towards ``target``; return the episodes ended.
 
-        ``epsilons[t - first_step]`` is epsilon at step t (up to ``target``), ``rates`` the
-        learning rate at step t (indexed the same way) or, with ``rate_by_visits``, by the
-        visit count. Ended episodes go to ``ended_*`` (room for N * (target - first_step)).
+        ``epsilons[t - first_step]`` is epsilon at step t (up to ``target``); ``rates`` is
+        the learning rate at step t, indexed the same way, or with ``rate_by_visits`` the
+        rate by visit count. ``max_episode_steps`` 0 means no time limit. Ended episodes
+        go to ``ended_*`` (room for N * (target - first_step) of them) in seed order.
         A seed whose buffers run low stops early, with ``step[n] < target``.
         """
         num_seeds, num_states = q.shape[0], q.shape[1]
@@ -216,13 +224,12 @@ def compiled_kernel(algorithm: str, num_actions: int) -> Callable[..., int]:
         ended = 0
         for n in range(num_seeds):
             table = n * table_size  # offsets of seed n's table and buffers in the flat arrays
-            uniforms, taken = n * block, explore_at[_u(n)]
-            env_uniforms, env_taken = n * block, env_at[_u(n)]
-            s, ahead = state[_u(n)], pending[_u(n)]
-            total, length = episode_return[_u(n)], episode_length[_u(n)]
-            t = step[_u(n)]
+            uniforms, taken = n * block, explore_at[n]
+            env_uniforms, env_taken = n * block, env_at[n]
+            s, ahead, total, length = state[n], pending[n], episode_return[n], episode_length[n]
+            t = step[n]
             while t < target:
-                if taken + 4 > block or env_taken + 2 > block:
+                if taken + EXPLORE_PER_STEP > block or env_taken + ENV_PER_STEP > block:
                     break
                 epsilon = epsilons[_u(t - first_step)]
                 here = table + s * num_actions
@@ -265,7 +272,9 @@ def compiled_kernel(algorithm: str, num_actions: int) -> Callable[..., int]:
                     else:
                         u_explore = explore_flat[_u(uniforms + taken)]
                         u_action = explore_flat[_u(uniforms + taken + 1)]
-                        ahead = _choose(q_flat, there, num_actions, next_epsilon, u_explore, u_action)
+                        ahead = _choose(
+                            q_flat, there, num_actions, next_epsilon, u_explore, u_action
+                        )
                         taken += 2
                         value = q_flat[_u(there + ahead)]
                 else:
@@ -277,14 +286,13 @@ def compiled_kernel(algorithm: str, num_actions: int) -> Callable[..., int]:
                 t += 1
                 s = next_state
                 if terminated or (max_episode_steps > 0 and length >= max_episode_steps):
-                    ended_seed[_u(ended)], ended_return[_u(ended)], ended_length[_u(ended)] = n, total, length
+                    ended_seed[ended], ended_return[ended], ended_length[ended] = n, total, length
                     ended += 1
                     s = _reset(initial_cumulative, env_flat[_u(env_uniforms + env_taken)])
                     env_taken += 1
                     total, length, ahead = 0.0, 0, -1
-            state[_u(n)], pending[_u(n)] = s, ahead
-            episode_return[_u(n)], episode_length[_u(n)] = total, length
-            explore_at[_u(n)], env_at[_u(n)], step[_u(n)] = taken, env_taken, t
+            state[n], pending[n], episode_return[n], episode_length[n] = s, ahead, total, length
+            explore_at[n], env_at[n], step[n] = taken, env_taken, t
         return ended
 
-    return run_seeds  # type: ignore[no-any-return]
+    return run_seeds

@@ -2,7 +2,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from rlcore.envs import HallwayEnv, TabularEnv, mdp_from_gymnasium
+from rlcore.envs import HallwayEnv, RandomMDPEnv, TabularEnv, mdp_from_gymnasium
 from rlcore.evaluation import ExactDiagnostics
 from rlcore.tabular import (
     ExpectedSarsa,
@@ -13,6 +13,7 @@ from rlcore.tabular import (
     VisitCount,
     run_batched,
 )
+from rlcore.tabular import batched
 
 
 def lake() -> TabularEnv:
@@ -73,3 +74,56 @@ def test_bad_arguments() -> None:
         run_batched(HallwayEnv(), seeds=0, total_steps=10)
     with pytest.raises(ValueError, match=r"learning_rate must stay in \[0, 1\]"):
         run_batched(HallwayEnv(), seeds=2, total_steps=10, learning_rate=-1.0)
+
+
+def single_runs_agree(env_factory, result, seeds, cls, steps, **kwargs) -> None:
+    for index, seed in enumerate(seeds):
+        single = cls(env_factory(), seed=seed, **kwargs).learn(steps)
+        assert np.array_equal(result.q_values[index], single.q_values)
+        assert np.array_equal(result.visits[index], single.visits)
+        assert result.episode_returns[index].tolist() == single.episode_returns
+        assert result.episode_lengths[index].tolist() == single.episode_lengths
+
+
+@pytest.mark.parametrize("cls", [QLearning, Sarsa, ExpectedSarsa])
+def test_taxi_six_actions_and_deterministic_rows(cls: type) -> None:
+    def taxi() -> TabularEnv:
+        return TabularEnv(mdp_from_gymnasium(gym.make("Taxi-v4")), max_episode_steps=200)
+
+    result = run_batched(taxi(), seeds=[3, 4], total_steps=2500, learner=cls, epsilon=0.2)
+    single_runs_agree(taxi, result, [3, 4], cls, 2500, epsilon=0.2)
+
+
+@pytest.mark.parametrize("cls", [QLearning, Sarsa, ExpectedSarsa])
+def test_more_actions_than_the_tie_table_and_wide_rows(cls: type) -> None:
+    # 10 actions (> kernel.TIE_WIDTH: the tie loop) and dense rows of 12 successors.
+    def env() -> TabularEnv:
+        return RandomMDPEnv(12, 10, branching=None, seed=5, max_episode_steps=25)
+
+    result = run_batched(env(), seeds=[0, 9], total_steps=1500, learner=cls, epsilon=0.3)
+    single_runs_agree(env, result, [0, 9], cls, 1500, epsilon=0.3)
+
+
+def test_refills_and_short_kernel_calls(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Tiny buffers and records: every seed refills its streams many times and each kernel
+    # call runs a few steps, so stopping early and resuming is exercised throughout.
+    monkeypatch.setattr(batched, "STREAM_UNIFORMS", 3 * 16)
+    monkeypatch.setattr(batched, "EPISODE_RECORDS", 3 * 5)
+    kwargs = {"learning_rate": VisitCount(0.7), "epsilon": Linear(1.0, 0.1, 800)}
+    result = run_batched(lake(), seeds=[1, 2, 8], total_steps=1200, learner=Sarsa, **kwargs)
+    single_runs_agree(lake, result, [1, 2, 8], Sarsa, 1200, **kwargs)
+
+
+def test_a_tabular_mdp_runs_without_a_time_limit() -> None:
+    mdp = HallwayEnv(length=4).mdp
+    result = run_batched(mdp, seeds=[11], total_steps=300, learning_rate=0.5, epsilon=0.3)
+    single = QLearning(TabularEnv(mdp), seed=11, learning_rate=0.5, epsilon=0.3).learn(300)
+    assert np.array_equal(result.q_values[0], single.q_values)
+    assert result.episode_lengths[0].tolist() == single.episode_lengths
+
+
+def test_records_every_k_steps_up_to_the_budget() -> None:
+    result = run_batched(lake(), seeds=2, total_steps=1200, eval_every=500)
+    assert result.record_steps.tolist() == [0, 500, 1000]
+    assert result.gaps.shape == (3, 2) and result.total_steps == 1200
+    assert int(result.visits[0].sum()) == 1200
