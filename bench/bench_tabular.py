@@ -7,7 +7,8 @@ Rows: the env stepped alone with pre-drawn random actions (the bound for any lea
 goes through the Gymnasium API), a straightforward Python epsilon-greedy Q-learning loop
 over the same env, rlcore's QLearning.learn over the Gymnasium env, and over an rlcore
 TabularEnv of the same model (the documented fast path); then the batched mode with N
-seeds against N single runs; then steps to a policy within 0.05 of V*(s0) on FrozenLake
+seeds against N single runs (one core each: N single runs in a row have the steps per
+second of one); then steps to a policy within 0.05 of V*(s0) on FrozenLake
 8x8 for each learner over seeds (exact gaps, batched).
 """
 
@@ -78,15 +79,23 @@ def single_loop_section(steps: int) -> None:
               f"{fast / plain_tabular:>8.2f} (Tab){fast / plain:>6.2f} (gym)")
 
 
-def batched_section(num_seeds: int, steps: int, single_steps: int) -> None:
-    print(f"\n== batched mode: {num_seeds} seeds x {steps} steps vs single runs ==")
+def batched_section(num_seeds: int, steps: tuple[int, ...], single_steps: int) -> None:
+    print(f"\n== batched mode: {num_seeds} seeds vs single runs (fast path), steps/s, "
+          "best of 3 ==")
     env = TabularEnv(mdp_from_gymnasium(gym.make("FrozenLake8x8-v1")), max_episode_steps=200)
-    single = rlcore_loop(env, single_steps)
     start = time.perf_counter()
-    run_batched(env, seeds=num_seeds, total_steps=steps)
-    batched = num_seeds * steps / (time.perf_counter() - start)
-    print(f"single run (fast path): {single:,.0f} steps/s; batched total: {batched:,.0f} "
-          f"steps/s; ratio {batched / single:.1f}x")
+    run_batched(env, seeds=2, total_steps=10)  # compiles the kernel, or loads it from disk
+    print(f"first call (compile or load the kernel): {time.perf_counter() - start:.2f} s")
+    single = max(rlcore_loop(env, single_steps) for _ in range(3))
+    print(f"{'steps a seed':>13}{'single run':>13}{'batched total':>15}{'ratio':>8}")
+    for per_seed in steps:
+        seconds = []
+        for _ in range(3):  # the seeding of N generators is included
+            start = time.perf_counter()
+            run_batched(env, seeds=num_seeds, total_steps=per_seed)
+            seconds.append(time.perf_counter() - start)
+        batched = num_seeds * per_seed / min(seconds)
+        print(f"{per_seed:>13,}{single:>13,.0f}{batched:>15,.0f}{batched / single:>7.1f}x")
 
 
 def steps_to_near_optimal(num_seeds: int, steps: int, every: int) -> None:
@@ -109,7 +118,8 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="a short smoke run")
     quick = parser.parse_args().quick
     single_loop_section(20_000 if quick else 300_000)
-    batched_section(100 if quick else 1000, 200 if quick else 2000, 20_000 if quick else 300_000)
+    batched_section(100 if quick else 1000, (200,) if quick else (2_000, 20_000),
+                    20_000 if quick else 300_000)
     steps_to_near_optimal(4 if quick else 20, 20_000 if quick else 1_000_000,
                           5_000 if quick else 10_000)
 
