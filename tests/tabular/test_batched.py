@@ -11,9 +11,9 @@ from rlcore.tabular import (
     Sarsa,
     Softmax,
     VisitCount,
+    batched,
     run_batched,
 )
-from rlcore.tabular import batched
 
 
 def lake() -> TabularEnv:
