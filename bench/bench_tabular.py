@@ -118,7 +118,7 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="a short smoke run")
     quick = parser.parse_args().quick
     single_loop_section(20_000 if quick else 300_000)
-    batched_section(100 if quick else 1000, (200,) if quick else (2_000, 20_000),
+    batched_section(100 if quick else 1000, (200,) if quick else (2_000, 5_000, 20_000, 100_000),
                     20_000 if quick else 300_000)
     steps_to_near_optimal(4 if quick else 20, 20_000 if quick else 1_000_000,
                           5_000 if quick else 10_000)
