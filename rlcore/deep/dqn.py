@@ -38,6 +38,7 @@ from rlcore.deep.replay import ReplayBuffer
 from rlcore.envs import check_discrete_action
 from rlcore.seeding import make_rng, spawn_seeds
 from rlcore.tabular.schedules import Linear
+from rlcore.tabular.stopping import check_budget
 
 __all__ = ["DQN"]
 
@@ -353,13 +354,7 @@ class DQN:
         """
         from rlcore.deep.loop import run_loop
 
-        if total_steps is None and episodes is None:
-            raise ValueError("learn needs total_steps or episodes")
-        for name, value in (("total_steps", total_steps), ("episodes", episodes)):
-            if value is not None and (
-                isinstance(value, bool) or not isinstance(value, int) or value < 0
-            ):
-                raise ValueError(f"{name} must be a non-negative integer; got {value!r}")
+        check_budget(total_steps, episodes)
         self._fix_schedules(total_steps)
         run_loop(self, total_steps, episodes, callback, progress)
         return self

@@ -32,6 +32,7 @@ from rlcore.deep.regressors import MLPRegressor, Regressor
 from rlcore.seeding import make_rng, spawn_seeds
 from rlcore.tabular.exploration import greedy_action
 from rlcore.tabular.schedules import Schedule, as_schedule
+from rlcore.tabular.stopping import check_budget
 
 __all__ = ["FittedQ"]
 
@@ -212,8 +213,7 @@ class FittedQ:
         """Gather and fit: ``total_steps`` / m rounds (and/or an episode budget)."""
         from rlcore.deep.loop import run_loop
 
-        if total_steps is None and episodes is None:
-            raise ValueError("learn needs total_steps or episodes")
+        check_budget(total_steps, episodes)
         run_loop(self, total_steps, episodes, callback, progress)
         return self
 

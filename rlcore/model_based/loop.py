@@ -20,11 +20,11 @@ from tqdm import tqdm
 
 from rlcore.envs import TabularEnv
 from rlcore.seeding import generator_from_state, generator_state
+from rlcore.tabular.stopping import check_budget
 
 __all__ = [
     "EpisodeProgress",
     "LoopLearner",
-    "check_budget",
     "progress_from_dict",
     "progress_to_dict",
     "run_loop",
@@ -59,18 +59,6 @@ class LoopLearner(Protocol):
         self, observation: Any, action: Any, reward: float, next_observation: Any, terminated: bool
     ) -> dict[str, float]:
         """Learn from one step."""
-
-
-def check_budget(total_steps: Any, episodes: Any) -> tuple[int | None, int | None]:
-    """Validate ``learn``'s budget: at least one of the two, each a non-negative integer."""
-    if total_steps is None and episodes is None:
-        raise ValueError("learn needs total_steps or episodes (or both); got neither")
-    for name, value in (("total_steps", total_steps), ("episodes", episodes)):
-        if value is not None and (
-            isinstance(value, bool) or not isinstance(value, int) or value < 0
-        ):
-            raise ValueError(f"{name} must be a non-negative integer; got {value!r}")
-    return total_steps, episodes
 
 
 def _start_episode(learner: LoopLearner) -> int:

@@ -22,9 +22,24 @@ ValueError: give at least one of total_steps, episodes or tol, or learning would
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
-__all__ = ["StopReason", "StoppingRules"]
+__all__ = ["StopReason", "StoppingRules", "check_budget"]
+
+
+def check_budget(total_steps: Any, episodes: Any) -> tuple[int | None, int | None]:
+    """Validate a ``learn`` budget: at least one of the two, each a non-negative integer.
+
+    Shared by the learners whose only stopping rules are these two (model-based, deep).
+    """
+    if total_steps is None and episodes is None:
+        raise ValueError("learn needs total_steps or episodes (or both); got neither")
+    for name, value in (("total_steps", total_steps), ("episodes", episodes)):
+        if value is not None and (
+            isinstance(value, bool) or not isinstance(value, int) or value < 0
+        ):
+            raise ValueError(f"{name} must be a non-negative integer; got {value!r}")
+    return total_steps, episodes
 
 
 def _check_count(value: int | None, name: str) -> None:

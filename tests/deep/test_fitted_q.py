@@ -123,3 +123,14 @@ def test_bad_input_is_refused_naming_the_value():
         FittedQ(HallwayEnv(), points_per_iteration=-3)
     with pytest.raises(ValueError, match="nan"):
         FittedQ(HallwayEnv()).update(0, 1, float("nan"), 1, False)
+
+
+def test_a_bad_budget_is_refused_naming_the_value():
+    agent = FittedQ(HallwayEnv(), seed=0)
+    with pytest.raises(ValueError, match="total_steps must be a non-negative integer; got -5"):
+        agent.learn(-5)
+    with pytest.raises(ValueError, match=r"episodes must be a non-negative integer; got 2\.5"):
+        agent.learn(episodes=2.5)
+    with pytest.raises(ValueError, match="learn needs total_steps or episodes"):
+        agent.learn()
+    assert agent.num_timesteps == 0
