@@ -19,9 +19,8 @@ import numpy as np
 import torch
 
 from rlcore.deep.config import config_from_dict
-from rlcore.deep.loop import replay_episode
+from rlcore.deep.loop import loop_state, restore_loop_state
 from rlcore.saving import load_file, save_file
-from rlcore.seeding import generator_from_state, generator_state
 from rlcore.tabular.schedules import Linear, schedule_from_dict, schedule_to_dict
 
 __all__ = ["env_description", "load_dqn", "make_env", "save_dqn"]
@@ -92,9 +91,8 @@ def save_dqn(agent: Any, path: str | os.PathLike[str]) -> None:
     actions_dtype = agent.replay_buffer.storage["actions"].dtype
     action_shape = agent.replay_buffer.storage["actions"].shape[1:]
     actions = np.asarray(agent._episode_actions, dtype=actions_dtype).reshape(-1, *action_shape)
-    arrays["episode/actions"] = actions
-    arrays["history/returns"] = np.asarray(agent.episode_returns, dtype=np.float64)
-    arrays["history/lengths"] = np.asarray(agent.episode_lengths, dtype=np.int64)
+    loop_arrays, loop_metadata = loop_state(agent, actions)
+    arrays.update(loop_arrays)
     if agent.q_network.cem_generator is not None:
         arrays["rng/cem"] = agent.q_network.cem_generator.get_state().numpy().copy()
     schedules = {
@@ -116,13 +114,7 @@ def save_dqn(agent: Any, path: str | os.PathLike[str]) -> None:
         "schedules": schedules,
         "optimizer_groups": groups,
         "replay": agent.replay_buffer.state_metadata(),
-        "explore_rng": generator_state(agent.explore_rng),
-        "env_rng": generator_state(agent.env_rng),
-        "episode": {
-            "in_progress": agent._observation is not None,
-            "seed": agent._episode_seed,
-            "return": agent._episode_return,
-        },
+        **loop_metadata,
     }
     save_file(path, arrays, metadata)
 
@@ -155,15 +147,7 @@ def load_dqn(cls: Any, path: str | os.PathLike[str], env: gym.Env[Any, Any] | No
     agent.num_timesteps = int(metadata["num_timesteps"])
     agent.num_gradient_steps = int(metadata["num_gradient_steps"])
     agent._synced_at = int(metadata["synced_at"])
-    agent.explore_rng = generator_from_state(metadata["explore_rng"])
-    agent.env_rng = generator_from_state(metadata["env_rng"])
-    agent.episode_returns = [float(x) for x in arrays["history/returns"]]
-    agent.episode_lengths = [int(x) for x in arrays["history/lengths"]]
-    episode = metadata["episode"]
-    if episode["in_progress"]:
-        saved = arrays["episode/actions"]
-        actions = [int(a) for a in saved] if saved.dtype.kind == "i" else list(saved)
-        replay_episode(agent, episode["seed"], actions, episode["return"])
+    restore_loop_state(agent, arrays, metadata)
     return agent
 
 

@@ -15,10 +15,9 @@ import numpy as np
 import torch
 
 from rlcore.deep.checkpoint import env_description, make_env
-from rlcore.deep.loop import replay_episode
+from rlcore.deep.loop import loop_state, restore_loop_state
 from rlcore.deep.regressors import MLPRegressor
 from rlcore.saving import load_file, save_file
-from rlcore.seeding import generator_from_state, generator_state
 from rlcore.tabular.schedules import schedule_from_dict, schedule_to_dict
 
 __all__ = ["load_fitted_q", "save_fitted_q"]
@@ -38,10 +37,11 @@ def save_fitted_q(agent: Any, path: str | os.PathLike[str]) -> None:
         "data/rewards": np.asarray(agent.dataset_rewards, dtype=np.float64),
         "data/next_observations": np.asarray(agent._next_observations),
         "data/terminated": np.asarray(agent._terminated, dtype=np.float64),
-        "episode/actions": np.asarray(agent._episode_actions, dtype=np.int64),
-        "history/returns": np.asarray(agent.episode_returns, dtype=np.float64),
-        "history/lengths": np.asarray(agent.episode_lengths, dtype=np.int64),
     }
+    loop_arrays, loop_metadata = loop_state(
+        agent, np.asarray(agent._episode_actions, dtype=np.int64)
+    )
+    arrays.update(loop_arrays)
     if regressor.network is not None:
         for name, tensor in regressor.network.state_dict().items():
             arrays[f"regressor/{name}"] = tensor.detach().numpy().copy()
@@ -64,13 +64,7 @@ def save_fitted_q(agent: Any, path: str | os.PathLike[str]) -> None:
         "env": env_description(agent.env),
         "rounds": agent.rounds,
         "num_timesteps": agent.num_timesteps,
-        "explore_rng": generator_state(agent.explore_rng),
-        "env_rng": generator_state(agent.env_rng),
-        "episode": {
-            "in_progress": agent._observation is not None,
-            "seed": agent._episode_seed,
-            "return": agent._episode_return,
-        },
+        **loop_metadata,
     }
     save_file(path, arrays, metadata)
 
@@ -107,12 +101,5 @@ def load_fitted_q(cls: Any, path: str | os.PathLike[str], env: gym.Env[Any, Any]
     agent._next_observations = list(arrays["data/next_observations"])
     agent._terminated = [float(t) for t in arrays["data/terminated"]]
     agent.rounds, agent.num_timesteps = int(metadata["rounds"]), int(metadata["num_timesteps"])
-    agent.explore_rng = generator_from_state(metadata["explore_rng"])
-    agent.env_rng = generator_from_state(metadata["env_rng"])
-    agent.episode_returns = [float(x) for x in arrays["history/returns"]]
-    agent.episode_lengths = [int(x) for x in arrays["history/lengths"]]
-    episode = metadata["episode"]
-    if episode["in_progress"]:
-        actions = [int(a) for a in arrays["episode/actions"]]
-        replay_episode(agent, episode["seed"], actions, episode["return"])
+    restore_loop_state(agent, arrays, metadata)
     return agent

@@ -13,9 +13,12 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
 from tqdm import tqdm
 
-__all__ = ["begin_episode", "replay_episode", "run_loop"]
+from rlcore.seeding import generator_from_state, generator_state
+
+__all__ = ["begin_episode", "loop_state", "replay_episode", "restore_loop_state", "run_loop"]
 
 
 def begin_episode(learner: Any) -> None:
@@ -38,6 +41,44 @@ def replay_episode(learner: Any, seed: int, actions: list[Any], episode_return: 
     learner._episode_seed = int(seed)
     learner._episode_actions = list(actions)
     learner._episode_return = float(episode_return)
+
+
+def loop_state(learner: Any, actions: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """The loop's part of a checkpoint: arrays and JSON metadata.
+
+    The arrays are the episode in progress's ``actions`` (as the caller stores them) and the
+    learning curve; the metadata the two generators and where the episode stands.
+    """
+    arrays = {
+        "episode/actions": actions,
+        "history/returns": np.asarray(learner.episode_returns, dtype=np.float64),
+        "history/lengths": np.asarray(learner.episode_lengths, dtype=np.int64),
+    }
+    metadata = {
+        "explore_rng": generator_state(learner.explore_rng),
+        "env_rng": generator_state(learner.env_rng),
+        "episode": {
+            "in_progress": learner._observation is not None,
+            "seed": learner._episode_seed,
+            "return": learner._episode_return,
+        },
+    }
+    return arrays, metadata
+
+
+def restore_loop_state(
+    learner: Any, arrays: dict[str, np.ndarray], metadata: dict[str, Any]
+) -> None:
+    """Undo :func:`loop_state`: the generators, the curve, and the episode replayed."""
+    learner.explore_rng = generator_from_state(metadata["explore_rng"])
+    learner.env_rng = generator_from_state(metadata["env_rng"])
+    learner.episode_returns = [float(x) for x in arrays["history/returns"]]
+    learner.episode_lengths = [int(x) for x in arrays["history/lengths"]]
+    episode = metadata["episode"]
+    if episode["in_progress"]:
+        saved = arrays["episode/actions"]
+        actions = [int(a) for a in saved] if saved.dtype.kind == "i" else list(saved)
+        replay_episode(learner, episode["seed"], actions, episode["return"])
 
 
 def _every(callback: Callable[[Any], Any] | None) -> int:
