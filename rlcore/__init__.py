@@ -31,8 +31,7 @@ from rlcore.mdp import (
     value_iteration,
 )
 from rlcore.seeding import make_rng, spawn_seeds
-
-__version__ = "0.1.0"
+from rlcore.version import __version__
 
 __all__ = [
     "ChainEnv",

@@ -18,7 +18,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from rlcore.bandits.persistence import SavableAgent
+from rlcore.bandits.persistence import SavableAgent, check_restored_arrays
 from rlcore.bandits.validation import check_arm, check_integer, check_num_arms, check_positive
 from rlcore.saving import load_file, save_file
 from rlcore.seeding import generator_from_state, generator_state, make_rng
@@ -76,28 +76,40 @@ class PerContext:
             agent_arrays, state = agent._state()
             arrays.update({f"{index}/{name}": value for name, value in agent_arrays.items()})
             contexts.append({"context": context, "agent": type(agent).__name__, "state": state})
-        save_file(path, arrays, {"agent": "PerContext", "contexts": contexts})
+        save_file(path, arrays, learner="PerContext", config={}, state={"contexts": contexts})
 
     @classmethod
     def load(
         cls, path: str | os.PathLike[str], agent_factory: Callable[[Any], _Agent]
     ) -> PerContext:
-        """Load what :meth:`save` wrote, rebuilding each context's agent with ``agent_factory``."""
-        arrays, metadata = load_file(path)
-        if metadata.get("agent") != "PerContext":
-            raise ValueError(f"{os.fspath(path)!r} holds a {metadata.get('agent')!r} agent")
+        """Load what :meth:`save` wrote, rebuilding each context's agent with ``agent_factory``.
+
+        Each context's agent is sized by ``agent_factory`` (the caller's), and its saved
+        arrays must match the agent's own names and shapes.
+        """
+        saved = load_file(path, learner="PerContext")
         per_context = cls(agent_factory)
-        for index, entry in enumerate(metadata["contexts"]):
-            agent = per_context.agent_for(entry["context"])
-            prefix = f"{index}/"
-            own = {name[len(prefix):]: value for name, value in arrays.items()
-                   if name.startswith(prefix)}
-            agent._restore(own, entry["state"])  # type: ignore[attr-defined]
+        with saved.reading():
+            for index, entry in enumerate(saved.state["contexts"]):
+                context = entry["context"]
+                if not isinstance(context, (int, str)) or isinstance(context, bool):
+                    raise ValueError(f"a saved context must be an int or a string; got {context!r}")
+                agent = per_context.agent_for(context)
+                if type(agent).__name__ != entry["agent"] or not isinstance(agent, SavableAgent):
+                    raise saved.error(
+                        f"context {context!r} was saved with a {entry['agent']}; the factory "
+                        f"makes a {type(agent).__name__}"
+                    )
+                prefix = f"{index}/"
+                check_restored_arrays(saved, agent._state()[0], prefix)
+                agent._restore(saved.arrays_under(prefix), entry["state"])
         return per_context
 
 
 class _LinearModel(SavableAgent):
     """Per-arm ridge regression: A_a = lambda I + sum x x^T, b_a = sum r x, theta_a = A_a^-1 b_a."""
+
+    sizing_axes = (("dimension", 1),)
 
     def __init__(self, num_arms: int, dimension: int, regularization: float, seed: int) -> None:
         self.num_arms = check_num_arms(num_arms)

@@ -28,6 +28,7 @@ from rlcore.seeding import make_rng, spawn_seeds
 __all__ = [
     "BanditResult",
     "BatchedBanditResult",
+    "check_same_arms",
     "regret_interval",
     "run_bandit",
     "run_bandit_batch",
@@ -83,6 +84,16 @@ class BatchedBanditResult:
         return self.regret.mean(axis=0)
 
 
+def check_same_arms(env: Any, agent: Any) -> None:
+    """Refuse an agent that plays another number of arms than the bandit has."""
+    agent_arms, env_arms = getattr(agent, "num_arms", None), getattr(env, "num_arms", None)
+    if agent_arms is not None and env_arms is not None and int(agent_arms) != int(env_arms):
+        raise ValueError(
+            f"the agent {type(agent).__name__} plays {agent_arms} arms; the bandit has "
+            f"{env_arms}: build the agent with num_arms={env_arms}"
+        )
+
+
 def run_bandit(env: Any, agent: BanditAgent, horizon: int, *, seed: int = 0) -> BanditResult:
     """Play ``agent`` against ``env`` for ``horizon`` rounds: select, pull, update.
 
@@ -92,6 +103,7 @@ def run_bandit(env: Any, agent: BanditAgent, horizon: int, *, seed: int = 0) -> 
     round's context to ``select`` and ``update``.
     """
     horizon = check_integer("horizon", horizon, minimum=0)
+    check_same_arms(env, agent)
     env.reseed(seed)
     if hasattr(env, "draw_context"):
         return _run_contextual(env, agent, horizon)
@@ -178,6 +190,7 @@ def run_bandit_batch(
     num_seeds = check_integer("num_seeds", num_seeds)
     block_size = check_integer("block_size", block_size)
     workers = check_integer("workers", workers)
+    check_same_arms(env, agent)
     if not hasattr(agent, "batched"):
         raise TypeError(f"{type(agent).__name__} has no batched form; use run_bandit per seed")
     if not hasattr(env, "sample_rewards"):

@@ -25,6 +25,7 @@ from rlcore.bandits import (
     run_bandit,
     run_bandit_batch,
 )
+from rlcore.cli.environments import check_output_file
 from rlcore.envs.bandits import BernoulliBandit
 from rlcore.seeding import spawn_seeds
 
@@ -46,16 +47,22 @@ AGENTS: dict[str, AgentFactory] = {
 """The agents the command can run, by name: ``factory(num_arms, options, seed)``."""
 
 _BLOCK = 100  # seeds per batched block (and per progress-bar step)
+#: Memory a round of an online run holds until the run ends (arm, reward, regret and the
+#: Python lists behind them), and the most ``--online`` may ask for.
+ONLINE_BYTES_PER_ROUND = 64
+MEMORY_LIMIT = 4 * 2**30
 
 
 def _parse_means(_context: click.Context, _parameter: click.Parameter, text: str) -> list[float]:
     try:
         means = [float(part) for part in text.split(",")]
     except ValueError:
-        raise click.BadParameter(f"expected comma-separated numbers; got {text!r}") from None
+        raise click.ClickException(
+            f"--means: expected comma-separated numbers; got {text!r}"
+        ) from None
     for arm, mean in enumerate(means):
         if not 0.0 <= mean <= 1.0:
-            raise click.BadParameter(f"means[{arm}] must be in [0, 1]; got {mean}")
+            raise click.ClickException(f"--means: means[{arm}] must be in [0, 1]; got {mean}")
     return means
 
 
@@ -65,7 +72,7 @@ def _play(
 ) -> BatchedBanditResult:
     """Play ``seeds`` runs, ``_BLOCK`` seeds at a time, with a progress bar over seeds."""
     env, histories, totals = BernoulliBandit(means), [], []
-    rounds = np.arange(1, horizon + 1)
+    rounds = np.arange(1, horizon + 1) if online else np.empty(0, dtype=np.int64)
     with tqdm(total=seeds, desc=f"{agent}", unit="seed") as bar:
         for block, child in enumerate(spawn_seeds(seed, -(-seeds // _BLOCK))):
             size = min(_BLOCK, seeds - block * _BLOCK)
@@ -106,6 +113,14 @@ def bandit(
     explore_steps: int, online: bool, plot: Path | None,
 ) -> None:
     """Play a bandit agent on Bernoulli arms and compare its regret with the Lai-Robbins bound."""
+    check_output_file(plot, "--plot")
+    if online and horizon * ONLINE_BYTES_PER_ROUND > MEMORY_LIMIT:
+        raise click.ClickException(
+            f"--online with --horizon {horizon} needs about "
+            f"{horizon * ONLINE_BYTES_PER_ROUND / 2**30:.1f} GiB ({ONLINE_BYTES_PER_ROUND} bytes "
+            f"a round); the limit is {MEMORY_LIMIT / 2**30:.0f} GiB: lower --horizon, or play "
+            "batched (drop --online), which keeps 1000 points of each curve"
+        )
     options = {"epsilon": epsilon, "explore_steps": explore_steps}
     result = _play(means, agent, options, horizon, seeds, seed, online)
     mean, low, high = regret_interval(result.final_regret)

@@ -2,17 +2,30 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
 from typing import Any
 
 import click
 import gymnasium as gym
 import numpy as np
 
-import rlcore.envs  # noqa: F401  (registers the rlcore/ ids)
-from rlcore.envs import TabularEnv, action_arrows, grid_shape, mdp_from_gymnasium
+from rlcore.envs import (
+    TabularEnv,
+    action_arrows,
+    grid_shape,
+    make_registered,
+    mdp_from_gymnasium,
+)
 from rlcore.mdp import TabularMDP
 
-__all__ = ["env_model", "format_policy", "make_env", "parse_env_kwargs"]
+__all__ = [
+    "check_output_file",
+    "env_model",
+    "format_policy",
+    "make_env",
+    "parse_env_kwargs",
+]
 
 
 def parse_env_kwargs(pairs: tuple[str, ...]) -> dict[str, Any]:
@@ -21,7 +34,7 @@ def parse_env_kwargs(pairs: tuple[str, ...]) -> dict[str, Any]:
     for pair in pairs:
         key, separator, text = pair.partition("=")
         if not separator or not key:
-            raise click.BadParameter(f"expected KEY=VALUE; got {pair!r}", param_hint="--env-kwarg")
+            raise click.ClickException(f"--env-kwarg: expected KEY=VALUE; got {pair!r}")
         lowered = text.lower()
         value: Any
         if lowered in ("true", "false"):
@@ -39,13 +52,28 @@ def parse_env_kwargs(pairs: tuple[str, ...]) -> dict[str, Any]:
 
 
 def make_env(env_id: str, kwargs: dict[str, Any] | None = None) -> gym.Env[Any, Any]:
-    """``gymnasium.make`` with a click error naming the id when it is unknown."""
+    """The registered env ``env_id`` with checked ``kwargs``; one-line errors naming the value."""
     try:
-        return gym.make(env_id, **(kwargs or {}))
-    except gym.error.Error as error:
-        raise click.BadParameter(f"{env_id!r}: {error}", param_hint="ENV_ID") from None
-    except TypeError as error:
-        raise click.BadParameter(f"{env_id!r} rejected its keyword arguments: {error}") from None
+        return make_registered(env_id, kwargs)
+    except ValueError as error:
+        raise click.ClickException(str(error)) from None
+
+
+def check_output_file(path: str | Path | None, option: str) -> Path | None:
+    """Refuse, before any work, an output file whose folder is missing or not writable."""
+    if path is None:
+        return None
+    target = Path(path)
+    folder = target.parent if str(target.parent) else Path(".")
+    if target.is_dir():
+        raise click.ClickException(f"{option} {str(target)!r} is a folder, not a file")
+    if not folder.is_dir():
+        raise click.ClickException(
+            f"{option} {str(target)!r}: folder {str(folder)!r} does not exist"
+        )
+    if not os.access(folder, os.W_OK) or (target.exists() and not os.access(target, os.W_OK)):
+        raise click.ClickException(f"{option} {str(target)!r}: no permission to write there")
+    return target
 
 
 def env_model(env: gym.Env[Any, Any], gamma: float | None) -> TabularMDP:

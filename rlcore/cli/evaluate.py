@@ -31,19 +31,15 @@ SAVED_LEARNERS: dict[str, str] = {
 
 
 def load_learner(path: str, env: Any) -> Any:
-    """Load the learner saved at ``path`` with the class its metadata names."""
-    try:
-        _, metadata = load_file(path)
-    except (OSError, ValueError) as error:
-        raise click.BadParameter(f"{path!r}: {error}", param_hint="MODEL") from None
-    name = metadata.get("class", metadata.get("learner"))
-    if name not in SAVED_LEARNERS:
+    """Load the learner saved at ``path`` with the class its file names (one format for all)."""
+    saved = load_file(path)  # FileFormatError (a ValueError) names the file and the problem
+    if saved.learner not in SAVED_LEARNERS:
         known = ", ".join(SAVED_LEARNERS)
-        raise click.BadParameter(
-            f"{path!r} holds a {name!r}, which is not a learner (known: {known})",
-            param_hint="MODEL",
+        raise click.ClickException(
+            f"{path!r} holds a {saved.learner}, which rlcore evaluate cannot judge (it judges: "
+            f"{known})"
         )
-    module, _, class_name = SAVED_LEARNERS[name].partition(":")
+    module, _, class_name = SAVED_LEARNERS[saved.learner].partition(":")
     return getattr(importlib.import_module(module), class_name).load(path, env=env)
 
 

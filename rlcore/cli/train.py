@@ -19,7 +19,7 @@ import click
 import gymnasium as gym
 import numpy as np
 
-from rlcore.cli.environments import make_env, parse_env_kwargs
+from rlcore.cli.environments import check_output_file, make_env, parse_env_kwargs
 from rlcore.cli.evaluate import print_evaluation
 from rlcore.model_based import DynaQ, ModelBasedAgent, PrioritizedSweeping
 from rlcore.tabular import ExpectedSarsa, QLearning, Sarsa, parse_schedule
@@ -60,11 +60,8 @@ TABULAR_OPTIONS = (
 
 def _tabular(cls: type[Any]) -> Callable[[gym.Env[Any, Any], dict[str, Any], int], Any]:
     def build(env: gym.Env[Any, Any], options: dict[str, Any], seed: int) -> Any:
-        try:
-            return cls(env, learning_rate=options["learning_rate"], gamma=options["gamma"],
-                       epsilon=options["epsilon"], q_init=options["q_init"], seed=seed)
-        except ValueError as error:
-            raise click.UsageError(str(error)) from None
+        return cls(env, learning_rate=options["learning_rate"], gamma=options["gamma"],
+                   epsilon=options["epsilon"], q_init=options["q_init"], seed=seed)
 
     return build
 
@@ -218,14 +215,15 @@ def _command(name: str, trainer: Trainer) -> click.Command:
     def run(**options: Any) -> None:
         if options["steps"] is None and options["episodes"] is None:
             raise click.UsageError("give --steps or --episodes")
+        save = check_output_file(options["save"], "--save")  # before training, not after
         env_kwargs = parse_env_kwargs(options["env_kwargs"])
         env = make_env(options["env_id"], env_kwargs)
         learner = trainer.build(env, options, options["seed"])
         learner.learn(options["steps"], episodes=options["episodes"], progress=options["progress"])
         _report(learner, options["env_id"], env_kwargs, options)
-        if options["save"]:
-            learner.save(options["save"])
-            click.echo(f"saved to {options['save']}")
+        if save is not None:
+            learner.save(save)
+            click.echo(f"saved to {save}")
 
     return click.Command(name, callback=run, params=[*COMMON_OPTIONS, *trainer.options],
                          help=f"{trainer.summary} Train on --env and report.")

@@ -3,8 +3,9 @@
 One safetensors file (written atomically by :mod:`rlcore.saving`) holds the online and
 target weights, Adam's moment estimates and step counts, the replay window's filled rows,
 the learning curve and the actions of the episode in progress; its JSON metadata holds the
-hyperparameters, the env id, counters, schedules and every generator's state. Loading
-rebuilds the agent from the hyperparameters, copies the arrays in, and replays the
+configuration, the env's registered id, counters, schedules and every generator's state
+(:mod:`rlcore.saving`'s one format). Loading checks every array against the network and
+buffer the configuration builds, rebuilds the agent, copies the arrays in, and replays the
 episode in progress from its seed, so that training on continues exactly as a run that was
 never stopped (on the CPU with deterministic torch settings and the same thread count).
 """
@@ -20,36 +21,13 @@ import torch
 
 from rlcore.deep.config import config_from_dict
 from rlcore.deep.loop import loop_state, restore_loop_state
-from rlcore.saving import load_file, save_file
+from rlcore.deep.networks import parameter_count
+from rlcore.deep.replay import DEFAULT_MEMORY_LIMIT
+from rlcore.envs import env_for_file
+from rlcore.saving import SavedFile, load_file, save_file
 from rlcore.tabular.schedules import Linear, schedule_from_dict, schedule_to_dict
 
-__all__ = ["env_description", "load_dqn", "make_env", "save_dqn"]
-
-
-def env_description(env: gym.Env[Any, Any]) -> dict[str, Any] | None:
-    """``{"id": ..., "kwargs": ...}`` of a registered env (for ``load(path)``), else None."""
-    spec = env.spec
-    if spec is None:
-        return None
-    kwargs = {k: v for k, v in spec.kwargs.items() if isinstance(v, (int, float, str, bool))}
-    return {"id": spec.id, "kwargs": kwargs, "max_episode_steps": spec.max_episode_steps}
-
-
-def make_env(
-    description: dict[str, Any] | None, env: gym.Env[Any, Any] | None
-) -> gym.Env[Any, Any]:
-    """``env`` if given, else ``gymnasium.make`` of the saved description; or raise."""
-    if env is not None:
-        return env
-    if description is None:
-        raise ValueError("the saved agent's env was not registered: pass env= to load")
-    import rlcore.envs  # noqa: F401  (registers the rlcore/ ids)
-
-    return gym.make(
-        description["id"],
-        max_episode_steps=description.get("max_episode_steps"),
-        **description["kwargs"],
-    )
+__all__ = ["load_dqn", "load_weights", "save_dqn"]
 
 
 def _optimizer_arrays(optimizer: torch.optim.Optimizer) -> tuple[dict[str, np.ndarray], list[Any]]:
@@ -67,16 +45,43 @@ def _optimizer_arrays(optimizer: torch.optim.Optimizer) -> tuple[dict[str, np.nd
 
 
 def _load_optimizer(
-    optimizer: torch.optim.Optimizer, arrays: dict[str, np.ndarray], groups: list[Any]
+    optimizer: torch.optim.Optimizer, saved: SavedFile, groups: list[Any]
 ) -> None:
+    """Adam's moments and step counts, each checked against the parameter it belongs to."""
+    parameters = [p for group in optimizer.param_groups for p in group["params"]]
     state: dict[int, dict[str, torch.Tensor]] = {}
-    for name, value in arrays.items():
-        if name.startswith("optimizer/"):
-            _, index, key = name.split("/")
-            state.setdefault(int(index), {})[key] = torch.from_numpy(value.copy())
+    for name, value in saved.arrays_under("optimizer/").items():
+        index_text, _, key = name.partition("/")
+        index = int(index_text)
+        if not 0 <= index < len(parameters) or key not in ("exp_avg", "exp_avg_sq", "step"):
+            raise ValueError(f"unexpected optimizer array {name!r}")
+        expected = () if key == "step" else tuple(parameters[index].shape)
+        if tuple(value.shape) != expected and not (key == "step" and value.size == 1):
+            raise ValueError(
+                f"optimizer array {name!r} has shape {value.shape}; expected {expected}"
+            )
+        state.setdefault(index, {})[key] = torch.from_numpy(value.copy())
     for group in groups:
         group["betas"] = tuple(group["betas"])
     optimizer.load_state_dict({"state": state, "param_groups": groups})
+
+
+def load_weights(saved: SavedFile, prefix: str, network: torch.nn.Module) -> None:
+    """Copy the arrays under ``prefix`` into ``network``, each checked for name and shape."""
+    weights = saved.arrays_under(prefix)
+    expected = network.state_dict()
+    if set(weights) != set(expected):
+        raise ValueError(
+            f"the weights under {prefix!r} are {sorted(weights)}; the network has "
+            f"{sorted(expected)}"
+        )
+    for name, tensor in expected.items():
+        if tuple(weights[name].shape) != tuple(tensor.shape):
+            raise ValueError(
+                f"weight {prefix}{name} has shape {weights[name].shape}; the network needs "
+                f"{tuple(tensor.shape)}"
+            )
+    network.load_state_dict({k: torch.from_numpy(v.copy()) for k, v in weights.items()})
 
 
 def save_dqn(agent: Any, path: str | os.PathLike[str]) -> None:
@@ -102,12 +107,7 @@ def save_dqn(agent: Any, path: str | os.PathLike[str]) -> None:
             ("learning_rate", agent.learning_rate_schedule),
         )
     }
-    metadata = {
-        "class": type(agent).__name__,
-        "config": agent.config.to_dict(),
-        "seed": agent.seed,
-        "memory_limit": agent.replay_buffer.memory_limit,
-        "env": env_description(agent.env),
+    state = {
         "num_timesteps": agent.num_timesteps,
         "num_gradient_steps": agent.num_gradient_steps,
         "synced_at": agent._synced_at,
@@ -116,39 +116,58 @@ def save_dqn(agent: Any, path: str | os.PathLike[str]) -> None:
         "replay": agent.replay_buffer.state_metadata(),
         **loop_metadata,
     }
-    save_file(path, arrays, metadata)
+    config = {**agent.config.to_dict(), "seed": agent.seed}
+    save_file(path, arrays, learner=type(agent).__name__, config=config, state=state,
+              env=agent.env)
 
 
-def load_dqn(cls: Any, path: str | os.PathLike[str], env: gym.Env[Any, Any] | None) -> Any:
-    """Rebuild the DQN saved at ``path`` (see :func:`save_dqn`); runs no code from the file."""
-    arrays, metadata = load_file(path, holds=cls.__name__)
-    config = config_from_dict(metadata["config"])
-    agent = cls(
-        make_env(metadata["env"], env),
-        seed=metadata["seed"],
-        memory_limit=metadata["memory_limit"],
-        **{k: v for k, v in config.to_dict().items()},
-    )
-    for prefix, network in (("online", agent.q_network), ("target", agent.target_network)):
-        state = {
-            name[len(prefix) + 1 :]: torch.from_numpy(value.copy())
-            for name, value in arrays.items()
-            if name.startswith(prefix + "/")
-        }
-        network.load_state_dict(state)
-    _load_optimizer(agent.optimizer, arrays, metadata["optimizer_groups"])
-    replay = {name[len("replay/") :]: v for name, v in arrays.items() if name.startswith("replay/")}
-    agent.replay_buffer.restore(replay, metadata["replay"])
-    if "rng/cem" in arrays:
-        agent.q_network.cem_generator.set_state(torch.from_numpy(arrays["rng/cem"].copy()))
-    schedules = metadata["schedules"]
+def load_dqn(
+    cls: Any,
+    path: str | os.PathLike[str],
+    env: gym.Env[Any, Any] | None,
+    memory_limit: int = DEFAULT_MEMORY_LIMIT,
+) -> Any:
+    """Rebuild the DQN saved at ``path`` (see :func:`save_dqn`); runs no code from the file.
+
+    Sizes come from the caller: the replay window must fit ``memory_limit`` (checked before
+    it is allocated), and the networks the configuration asks for must be exactly the
+    weights the file holds (counted before they are built).
+    """
+    saved = load_file(path, learner=cls.__name__)
+    env = env_for_file(saved, env)
+    with saved.reading():
+        settings = dict(saved.config)
+        seed = settings.pop("seed")
+        config = config_from_dict(settings)
+        needed = parameter_count(
+            config.architecture, env.observation_space, env.action_space, config.net_arch
+        )
+        held = sum(v.size for v in saved.arrays_under("online/").values())
+        if held != needed:
+            raise ValueError(
+                f"its configuration asks for networks of {needed} weights; it holds {held}"
+            )
+        agent = cls(env, seed=seed, memory_limit=memory_limit, **config.to_dict())
+        _restore(agent, saved)
+    return agent
+
+
+def _restore(agent: Any, saved: SavedFile) -> None:
+    state = saved.state
+    load_weights(saved, "online/", agent.q_network)
+    load_weights(saved, "target/", agent.target_network)
+    _load_optimizer(agent.optimizer, saved, state["optimizer_groups"])
+    agent.replay_buffer.restore(saved.arrays_under("replay/"), state["replay"])
+    if agent.q_network.cem_generator is not None:
+        generator_state = saved.array("rng/cem", kind="u")
+        agent.q_network.cem_generator.set_state(torch.from_numpy(generator_state.copy()))
+    schedules = state["schedules"]
     agent.exploration = _schedule(schedules["exploration"])
     agent.learning_rate_schedule = _schedule(schedules["learning_rate"])
-    agent.num_timesteps = int(metadata["num_timesteps"])
-    agent.num_gradient_steps = int(metadata["num_gradient_steps"])
-    agent._synced_at = int(metadata["synced_at"])
-    restore_loop_state(agent, arrays, metadata)
-    return agent
+    agent.num_timesteps = int(state["num_timesteps"])
+    agent.num_gradient_steps = int(state["num_gradient_steps"])
+    agent._synced_at = int(state["synced_at"])
+    restore_loop_state(agent, saved.arrays, state)
 
 
 def _schedule(description: dict[str, Any] | None) -> Linear | None:

@@ -34,9 +34,10 @@ import torch
 from rlcore.deep.config import DQNConfig
 from rlcore.deep.losses import LOSSES, td_targets
 from rlcore.deep.networks import QNetwork, SharedQNetwork, build_q_network
-from rlcore.deep.replay import ReplayBuffer
+from rlcore.deep.replay import DEFAULT_MEMORY_LIMIT, ReplayBuffer
 from rlcore.envs import check_discrete_action
 from rlcore.seeding import make_rng, spawn_seeds
+from rlcore.validation import check_env
 from rlcore.tabular.schedules import Linear
 from rlcore.tabular.stopping import check_budget
 
@@ -80,9 +81,10 @@ class DQN:
         env: gym.Env[Any, Any],
         *,
         seed: int = 0,
-        memory_limit: int = 2**30,
+        memory_limit: int = DEFAULT_MEMORY_LIMIT,
         **hyperparameters: Any,
     ) -> None:
+        check_env(env, "DQN")
         self.config = DQNConfig(**hyperparameters)
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f"seed must be a non-negative integer; got {seed!r}")
@@ -367,11 +369,21 @@ class DQN:
         save_dqn(self, path)
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str], env: gym.Env[Any, Any] | None = None) -> DQN:
-        """Load a saved agent; ``env`` defaults to ``gymnasium.make`` of the saved env id."""
+    def load(
+        cls,
+        path: str | os.PathLike[str],
+        env: gym.Env[Any, Any] | None = None,
+        *,
+        memory_limit: int = DEFAULT_MEMORY_LIMIT,
+    ) -> DQN:
+        """Load a saved agent; without ``env``, the file's registered env id is made.
+
+        ``memory_limit`` (the caller's, never the file's) bounds the replay window: a file
+        asking for more is refused before anything is allocated.
+        """
         from rlcore.deep.checkpoint import load_dqn
 
-        return load_dqn(cls, path, env)
+        return load_dqn(cls, path, env, memory_limit)
 
     def __repr__(self) -> str:
         env = self.env.spec.id if self.env.spec else type(self.env).__name__

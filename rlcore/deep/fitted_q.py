@@ -33,6 +33,7 @@ from rlcore.seeding import make_rng, spawn_seeds
 from rlcore.tabular.exploration import greedy_action
 from rlcore.tabular.schedules import Schedule, as_schedule
 from rlcore.tabular.stopping import check_budget
+from rlcore.validation import check_env
 
 __all__ = ["FittedQ"]
 
@@ -65,6 +66,7 @@ class FittedQ:
         regressor: Regressor | None = None,
         seed: int = 0,
     ) -> None:
+        check_env(env, "FittedQ")
         observation_space, action_space = env.observation_space, env.action_space
         if not isinstance(action_space, gym.spaces.Discrete):
             raise ValueError(f"FittedQ needs a Discrete action space; got {action_space}")

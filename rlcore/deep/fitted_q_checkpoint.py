@@ -12,11 +12,12 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import torch
 
-from rlcore.deep.checkpoint import env_description, make_env
+from rlcore.deep.checkpoint import load_weights
 from rlcore.deep.loop import loop_state, restore_loop_state
+from rlcore.deep.networks import _mlp_parameters
 from rlcore.deep.regressors import MLPRegressor
+from rlcore.envs import env_for_file
 from rlcore.saving import load_file, save_file
 from rlcore.tabular.schedules import schedule_from_dict, schedule_to_dict
 
@@ -45,8 +46,7 @@ def save_fitted_q(agent: Any, path: str | os.PathLike[str]) -> None:
     if regressor.network is not None:
         for name, tensor in regressor.network.state_dict().items():
             arrays[f"regressor/{name}"] = tensor.detach().numpy().copy()
-    metadata = {
-        "class": type(agent).__name__,
+    config = {
         "seed": agent.seed,
         "gamma": agent.gamma,
         "points_per_iteration": agent.points_per_iteration,
@@ -58,48 +58,48 @@ def save_fitted_q(agent: Any, path: str | os.PathLike[str]) -> None:
             "epochs": regressor.epochs,
             "min_steps": regressor.min_steps,
             "seed": regressor.seed,
-            "fits": regressor.fits,
-            "scale": list(regressor.scale),
         },
-        "env": env_description(agent.env),
+    }
+    state = {
+        "regressor": {"fits": regressor.fits, "scale": list(regressor.scale)},
         "rounds": agent.rounds,
         "num_timesteps": agent.num_timesteps,
         **loop_metadata,
     }
-    save_file(path, arrays, metadata)
+    save_file(path, arrays, learner=type(agent).__name__, config=config, state=state,
+              env=agent.env)
 
 
 def load_fitted_q(cls: Any, path: str | os.PathLike[str], env: gym.Env[Any, Any] | None) -> Any:
     """Rebuild the FittedQ saved at ``path``; runs no code from the file."""
-    arrays, metadata = load_file(path, holds=cls.__name__)
-    settings = metadata["regressor"]
-    regressor = MLPRegressor(
-        settings["hidden"],
-        learning_rate=settings["learning_rate"],
-        batch_size=settings["batch_size"],
-        epochs=settings["epochs"],
-        min_steps=settings["min_steps"],
-        seed=settings["seed"],
-    )
-    agent = cls(
-        make_env(metadata["env"], env),
-        points_per_iteration=metadata["points_per_iteration"],
-        gamma=metadata["gamma"],
-        epsilon=schedule_from_dict(metadata["epsilon"]),
-        regressor=regressor,
-        seed=metadata["seed"],
-    )
-    weights = {k[len("regressor/") :]: v for k, v in arrays.items() if k.startswith("regressor/")}
-    if weights:
-        network = regressor.build(int(weights["0.weight"].shape[1]))
-        network.load_state_dict({k: torch.from_numpy(v.copy()) for k, v in weights.items()})
-        regressor.network = network
-    regressor.fits, regressor.scale = int(settings["fits"]), tuple(settings["scale"])
-    agent._observations = list(arrays["data/observations"])
-    agent._actions = [int(a) for a in arrays["data/actions"]]
-    agent.dataset_rewards = [float(r) for r in arrays["data/rewards"]]
-    agent._next_observations = list(arrays["data/next_observations"])
-    agent._terminated = [float(t) for t in arrays["data/terminated"]]
-    agent.rounds, agent.num_timesteps = int(metadata["rounds"]), int(metadata["num_timesteps"])
-    restore_loop_state(agent, arrays, metadata)
+    saved = load_file(path, learner=cls.__name__)
+    env = env_for_file(saved, env)
+    with saved.reading():
+        config = dict(saved.config)
+        regressor = MLPRegressor(**config.pop("regressor"))
+        config["epsilon"] = schedule_from_dict(config["epsilon"])
+        agent = cls(env, regressor=regressor, **config)
+        weights = saved.arrays_under("regressor/")
+        if weights:
+            features = int(saved.array("regressor/0.weight").shape[1])
+            needed = _mlp_parameters([features, *regressor.hidden, 1])
+            held = sum(v.size for v in weights.values())
+            if held != needed:
+                raise ValueError(f"its regressor needs {needed} weights; the file holds {held}")
+            regressor.network = regressor.build(features)
+            load_weights(saved, "regressor/", regressor.network)
+        fitted = saved.state["regressor"]
+        regressor.fits, regressor.scale = int(fitted["fits"]), tuple(fitted["scale"])
+        data = saved.arrays_under("data/")
+        count = len(data["actions"])
+        if any(len(values) != count for values in data.values()):
+            raise ValueError("the data set's arrays have different lengths")
+        agent._observations = list(data["observations"])
+        agent._actions = [int(a) for a in data["actions"]]
+        agent.dataset_rewards = [float(r) for r in data["rewards"]]
+        agent._next_observations = list(data["next_observations"])
+        agent._terminated = [float(t) for t in data["terminated"]]
+        agent.rounds = int(saved.state["rounds"])
+        agent.num_timesteps = int(saved.state["num_timesteps"])
+        restore_loop_state(agent, saved.arrays, saved.state)
     return agent

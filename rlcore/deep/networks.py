@@ -48,6 +48,7 @@ __all__ = [
     "StateActionQNetwork",
     "build_q_network",
     "check_spaces",
+    "parameter_count",
 ]
 
 #: Largest Discrete state space the per_state layout accepts (one network per state).
@@ -350,6 +351,37 @@ NETWORKS: dict[str, Callable[..., QNetwork]] = {
 }
 if tuple(NETWORKS) != ARCHITECTURES:  # pragma: no cover - a table edited in one place only
     raise ImportError("rlcore.deep.config.ARCHITECTURES and NETWORKS disagree")
+
+
+def _mlp_parameters(sizes: Sequence[int]) -> int:
+    return sum(fan_in * fan_out + fan_out for fan_in, fan_out in itertools.pairwise(sizes))
+
+
+def parameter_count(
+    architecture: str, observation_space: Any, action_space: Any, net_arch: Sequence[int]
+) -> int:
+    """The number of weights :func:`build_q_network` would allocate, computed, not built.
+
+    Loading a file checks it against the weights the file holds before building anything, so
+    a file can never make rlcore allocate a network larger than the file itself.
+    """
+    discrete = isinstance(observation_space, gym.spaces.Discrete)
+    observation_size = (
+        int(observation_space.n) if discrete else int(np.prod(observation_space.shape))
+    )
+    if isinstance(action_space, gym.spaces.Discrete):
+        num_actions = action_size = int(action_space.n)
+    else:
+        num_actions, action_size = 0, int(np.prod(action_space.shape))
+    hidden = [int(size) for size in net_arch]
+    layouts = {
+        "shared": (1, [observation_size, *hidden, num_actions]),
+        "per_action": (num_actions, [observation_size, *hidden, 1]),
+        "per_state": (observation_size, [action_size, *hidden, 1]),
+        "state_action": (1, [observation_size + action_size, *hidden, 1]),
+    }
+    count, sizes = layouts[architecture]
+    return count * _mlp_parameters(sizes)
 
 
 def build_q_network(

@@ -227,11 +227,22 @@ class ReplayBuffer:
             raise ValueError(
                 f"saved buffer has capacity {metadata['capacity']}; this one {self.capacity}"
             )
-        size = int(metadata["size"])
+        size, position = metadata["size"], metadata["position"]
+        for name, value in (("size", size), ("position", position)):
+            if isinstance(value, bool) or not isinstance(value, int) or not (
+                0 <= value <= self.capacity
+            ):
+                raise ValueError(f"saved buffer {name} {value!r} is outside [0, {self.capacity}]")
         if not self.storage and size:
             self._allocate_like(arrays["observations"][0], arrays["actions"][0])
         for name in FIELDS:
+            expected = (size, *self.storage[name].shape[1:]) if self.storage else (0,)
+            if np.shape(arrays[name]) != expected and (size or self.storage):
+                raise ValueError(
+                    f"saved buffer field {name!r} has shape {np.shape(arrays[name])}; "
+                    f"expected {expected}"
+                )
             if size:
                 self.storage[name][:size] = arrays[name]
-        self.size, self.position = size, int(metadata["position"])
+        self.size, self.position = size, position
         self.replay_rng = generator_from_state(metadata["replay_rng"])

@@ -14,7 +14,14 @@ from rlcore.envs.bandits import (
 from rlcore.envs.generators import ChainEnv, RandomMDPEnv, chain_mdp, random_mdp
 from rlcore.envs.grid_world import ARROWS, GridWorldEnv, grid_world_mdp, open_grid_layout
 from rlcore.envs.hallway import HallwayEnv, hallway_mdp
-from rlcore.envs.registration import ENVIRONMENTS, register_envs
+from rlcore.envs.registration import (
+    ENVIRONMENTS,
+    check_env_kwargs,
+    env_for_file,
+    make_registered,
+    register_envs,
+    registered_spec,
+)
 from rlcore.envs.tabular import TabularEnv, check_discrete_action
 from rlcore.envs.toy_text import action_arrows, grid_shape, mdp_from_gymnasium
 from rlcore.envs.wrappers import RandomStartWrapper
@@ -39,11 +46,15 @@ __all__ = [
     "action_arrows",
     "chain_mdp",
     "check_discrete_action",
+    "check_env_kwargs",
+    "env_for_file",
     "grid_shape",
     "grid_world_mdp",
     "hallway_mdp",
+    "make_registered",
     "mdp_from_gymnasium",
     "open_grid_layout",
     "random_mdp",
     "register_envs",
+    "registered_spec",
 ]

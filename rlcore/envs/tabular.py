@@ -11,24 +11,14 @@ import scipy.sparse as sp
 from gymnasium import spaces
 
 from rlcore.mdp import TabularMDP
+from rlcore.validation import check_discrete
 
 __all__ = ["TabularEnv", "check_discrete_action"]
 
 
 def check_discrete_action(action: Any, space: Any) -> int:
-    """Return ``action`` as an int, or raise naming the action space and the bad value.
-
-    Accepted: a Python or NumPy integer (or a 0-d integer array) inside the space; refused:
-    floats, bools, arrays with elements, anything out of range.
-    """
-    value = action
-    if isinstance(value, np.ndarray) and value.ndim == 0:
-        value = value[()]
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"action {action!r} is not an integer action of {space}")
-    if not space.start <= int(value) < space.start + space.n:
-        raise ValueError(f"action {action!r} is outside the action space {space}")
-    return int(value)
+    """Return ``action`` as an int, or raise naming the action space and the bad value."""
+    return check_discrete(action, space, "action")
 
 
 class TabularEnv(gym.Env):
@@ -116,7 +106,7 @@ class TabularEnv(gym.Env):
         """Start an episode from ``mdp.initial`` (or ``options["state"]`` when given)."""
         super().reset(seed=seed)
         if options and "state" in options:
-            state = check_discrete_action(options["state"], self.observation_space)
+            state = check_discrete(options["state"], self.observation_space, "state")
         else:
             u = float(self.np_random.random()) * float(self._initial_cumulative[-1])
             state = min(

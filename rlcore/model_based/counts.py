@@ -382,8 +382,29 @@ class TransitionCounts:
     def from_arrays(
         cls, num_states: int, num_actions: int, arrays: dict[str, np.ndarray], *, dense: bool | None
     ) -> TransitionCounts:
-        """Rebuild what :meth:`to_arrays` saved (successor order included)."""
+        """Rebuild what :meth:`to_arrays` saved (successor order included).
+
+        Every index and count is checked against ``num_states`` and ``num_actions`` (the
+        caller's sizes, never the file's): a ValueError names the first bad entry.
+        """
         counts = cls(num_states, num_actions, dense=dense)
+        checks = (
+            ("count_rows", 0, num_states * num_actions),
+            ("count_next_states", 0, num_states),
+            ("count_values", 1, None),
+        )
+        for name, low, high in checks:
+            values = np.asarray(arrays[name])
+            if values.ndim != 1 or values.dtype.kind not in "iu":
+                raise ValueError(f"{name} must be a 1-d integer array; got {values.dtype} "
+                                 f"{values.shape}")
+            bad = (values < low) | (values >= high) if high is not None else values < low
+            if bad.any():
+                raise ValueError(f"{name} holds {values[bad][0]}, outside [{low}, {high})")
+        shapes = (("reward_means", (num_states, num_actions)), ("terminal", (num_states,)))
+        for name, shape in shapes:
+            if np.shape(arrays[name]) != shape:
+                raise ValueError(f"{name} has shape {np.shape(arrays[name])}; expected {shape}")
         for row, next_state, value in zip(
             arrays["count_rows"].tolist(),
             arrays["count_next_states"].tolist(),

@@ -15,6 +15,7 @@ from typing import Any, ClassVar, TypeVar, cast
 import gymnasium as gym
 import numpy as np
 
+from rlcore.envs import env_for_file
 from rlcore.mdp import greedy_policy
 from rlcore.model_based.counts import TransitionCounts
 from rlcore.model_based.loop import (
@@ -25,6 +26,7 @@ from rlcore.model_based.loop import (
 )
 from rlcore.saving import load_file, save_file
 from rlcore.seeding import generator_from_state, generator_state, make_rng
+from rlcore.validation import check_env
 from rlcore.tabular.exploration import EpsilonGreedy
 
 __all__ = ["ModelLearner", "check_discrete_env", "check_state"]
@@ -32,10 +34,9 @@ __all__ = ["ModelLearner", "check_discrete_env", "check_state"]
 LearnerT = TypeVar("LearnerT", bound="ModelLearner")
 
 
-def check_discrete_env(env: Any) -> tuple[int, int]:
+def check_discrete_env(env: Any, learner: str = "a model-based learner") -> tuple[int, int]:
     """Return (S, A) of an env with Discrete observation and action spaces, or raise."""
-    if not isinstance(env, gym.Env):
-        raise ValueError(f"env must be a gymnasium.Env; got {env!r}")
+    check_env(env, learner)
     for name in ("observation_space", "action_space"):
         space = getattr(env, name)
         if not isinstance(space, gym.spaces.Discrete) or int(space.start) != 0:
@@ -85,17 +86,6 @@ def check_integer(value: Any, name: str, minimum: int) -> int:
     return int(value)
 
 
-def _env_spec(env: Any) -> str | None:
-    """The env's registration spec as JSON (to remake it on load), if it has one."""
-    spec = getattr(env, "spec", None)
-    if spec is None:
-        return None
-    try:
-        return str(spec.to_json())
-    except (TypeError, ValueError):  # kwargs that JSON cannot hold
-        return None
-
-
 class ModelLearner:
     """Base of the model-based learners: the loop, greedy policy, diagnostics and saving.
 
@@ -119,7 +109,7 @@ class ModelLearner:
     _q_values: np.ndarray
 
     def _setup(self, env: Any, seed: int) -> None:
-        self.num_states, self.num_actions = check_discrete_env(env)
+        self.num_states, self.num_actions = check_discrete_env(env, type(self).__name__)
         self.env = env
         self.seed = check_integer(seed, "seed", 0)
         self.progress = EpisodeProgress()
@@ -231,44 +221,36 @@ class ModelLearner:
     def save(self, path: str | os.PathLike[str]) -> None:
         """Save model, Q-values, generators and loop position: atomic, no code in the file."""
         arrays = {"q_values": np.array(self._q_values), **self.model.to_arrays(), **self._arrays()}
-        metadata = {
-            "class": type(self).__name__,
-            "num_states": self.num_states,
-            "num_actions": self.num_actions,
-            "dense_counts": self.model.dense,
-            "config": self.config(),
+        state = {
             "generators": {
                 name: generator_state(getattr(self, name)) for name in self.generator_names
             },
             "progress": progress_to_dict(self.progress, self.env),
-            "env_spec": _env_spec(self.env),
-            "state": self._metadata(),
+            "learner": self._metadata(),
         }
-        save_file(path, arrays, metadata)
+        save_file(
+            path, arrays, learner=type(self).__name__, config=self.config(), state=state,
+            env=self.env,
+        )
 
     @classmethod
     def load(cls: type[LearnerT], path: str | os.PathLike[str], env: Any = None) -> LearnerT:
-        """Load a learner saved by :meth:`save`; ``env`` continues it (default: by its id)."""
-        arrays, metadata = load_file(path, holds=cls.__name__)
-        if env is None and metadata.get("env_spec") is not None:
-            env = gym.make(gym.envs.registration.EnvSpec.from_json(metadata["env_spec"]))
-        if env is None:
-            raise ValueError(
-                f"{os.fspath(path)!r} was saved with an environment that has no id; pass env=..."
+        """Load a learner saved by :meth:`save`; without ``env``, the file's registered env id."""
+        saved = load_file(path, learner=cls.__name__)
+        env = env_for_file(saved, env)
+        with saved.reading():
+            learner = cast(Any, cls)(env, **cls._kwargs_from_config(saved.config))
+            shape = (learner.num_states, learner.num_actions)
+            learner.model = TransitionCounts.from_arrays(
+                *shape, saved.arrays, dense=learner.model.dense
             )
-        learner = cast(Any, cls)(env, **cls._kwargs_from_config(metadata["config"]))
-        saved_shape = (metadata["num_states"], metadata["num_actions"])
-        if (learner.num_states, learner.num_actions) != saved_shape:
-            raise ValueError(
-                f"env has {learner.num_states} states and {learner.num_actions} actions; the file "
-                f"has {metadata['num_states']} and {metadata['num_actions']}"
-            )
-        learner.model = TransitionCounts.from_arrays(
-            learner.num_states, learner.num_actions, arrays, dense=metadata["dense_counts"]
-        )
-        learner._q_values = np.array(arrays["q_values"], dtype=np.float64)
-        for name, state in metadata["generators"].items():
-            setattr(learner, name, generator_from_state(state))
-        learner.progress = progress_from_dict(metadata["progress"], env)
-        learner._restore(arrays, metadata["state"])
+            q_values = saved.array("q_values", shape=shape, kind="f")
+            learner._q_values = np.array(q_values, dtype=np.float64)
+            generators = saved.state["generators"]
+            if set(generators) != set(cls.generator_names):
+                raise ValueError(f"generators {sorted(generators)}; expected {cls.generator_names}")
+            for name, state in generators.items():
+                setattr(learner, name, generator_from_state(state))
+            learner.progress = progress_from_dict(saved.state["progress"], env)
+            learner._restore(saved.arrays, saved.state["learner"])
         return cast(LearnerT, learner)

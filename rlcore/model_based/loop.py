@@ -174,6 +174,15 @@ def progress_from_dict(data: dict[str, Any], env: gym.Env[Any, Any]) -> EpisodeP
         returns=[float(value) for value in data["returns"]],
         lengths=[int(value) for value in data["lengths"]],
     )
+    observation = progress.observation
+    size = getattr(env.observation_space, "n", None)
+    if observation is not None and (
+        isinstance(observation, bool) or not isinstance(observation, int)
+        or size is None or not 0 <= observation < int(size)
+    ):
+        raise ValueError(
+            f"the saved observation {observation!r} is outside {env.observation_space}"
+        )
     if progress.observation is not None:
         unwrapped: Any = env.unwrapped
         if isinstance(unwrapped, TabularEnv):

@@ -13,6 +13,7 @@ the optimiser and the episode statistics, JSON for the rest; loading runs no cod
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 from collections.abc import Callable
@@ -23,9 +24,11 @@ import numpy as np
 from scipy.signal import lfilter
 from tqdm import tqdm
 
+from rlcore.envs import env_for_file
 from rlcore.policy_search.policies import make_policy, policy_class
 from rlcore.saving import load_file, save_file
 from rlcore.seeding import generator_from_state, generator_state, make_rng
+from rlcore.validation import check_env
 
 __all__ = [
     "PolicySearchLearner",
@@ -78,6 +81,29 @@ def check_gamma(gamma: Any) -> float:
     return float(gamma)
 
 
+#: Configuration keys that size a policy: a saved policy must have the env's.
+_SIZES = ("num_states", "num_actions", "observation_size", "action_size", "one_hot")
+
+
+def _saved_policy(name: str, config: dict[str, Any], env: Any, parameters: np.ndarray) -> Any:
+    """The policy ``name`` rebuilt from a file's ``config``, checked against ``env`` first."""
+    cls = policy_class(name)
+    sized = cls.for_env(env).config()  # sized by the caller's env, never by the file
+    for key in _SIZES:
+        if key in config and config[key] != sized.get(key):
+            raise ValueError(f"the saved {name} policy has {key}={config[key]!r}; the env needs "
+                             f"{sized.get(key)!r}")
+    if "hidden_sizes" in config:
+        sizes = [sized["observation_size"], *config["hidden_sizes"], sized["num_actions"]]
+        needed = sum(a * b + b for a, b in itertools.pairwise(int(n) for n in sizes))
+        if needed != parameters.size:
+            raise ValueError(f"the saved {name} policy needs {needed} parameters; the file holds "
+                             f"{parameters.size}")
+    policy = cls(**config)
+    policy.parameters = parameters
+    return policy
+
+
 class PolicySearchLearner:
     """Acting, the episode loop and saving; subclasses give ``_episode`` and their state."""
 
@@ -87,6 +113,7 @@ class PolicySearchLearner:
     def __init__(self, env: gym.Env[Any, Any], policy: Any, *, gamma: float, seed: int) -> None:
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f"seed must be a non-negative integer; got {seed!r}")
+        check_env(env, type(self).__name__)
         self.env, self.seed, self.gamma = env, int(seed), check_gamma(gamma)
         self.policy = make_policy(policy, env, seed=self.seed, auto=self.auto_policy)
         self.policy_name: str | None = getattr(self.policy, "name", None)
@@ -187,42 +214,43 @@ class PolicySearchLearner:
             "episode_lengths": np.asarray(self.episode_lengths, dtype=np.int64),
             **self._state_arrays(),
         }
-        spec = getattr(self.env, "spec", None)
-        metadata = {
-            "learner": type(self).__name__,
-            "hyperparameters": self.hyperparameters(),
-            "policy": {"name": name, "config": self.policy.config()},
-            "env_id": None if spec is None else str(spec.id),
+        policy = {"name": name, "config": self.policy.config()}
+        config = {**self.hyperparameters(), "policy": policy}
+        state = {
             "num_timesteps": self.num_timesteps,
             "action_rng": generator_state(self.action_rng),
             **self._state_metadata(),
         }
-        save_file(path, arrays, metadata)
+        save_file(path, arrays, learner=type(self).__name__, config=config, state=state,
+                  env=self.env)
 
     @classmethod
     def load(
         cls: type[LearnerT], path: str | os.PathLike[str], env: gym.Env[Any, Any] | None = None
     ) -> LearnerT:
-        """Rebuild a learner saved by :meth:`save`, ready to go on learning exactly."""
-        arrays, metadata = load_file(path)
-        if metadata.get("learner") != cls.__name__:
-            raise ValueError(
-                f"{os.fspath(path)!r} holds a {metadata.get('learner')}, not a {cls.__name__}"
-            )
-        if env is None:
-            if metadata["env_id"] is None:
-                raise ValueError(f"{os.fspath(path)!r} names no registered env id; pass env=")
-            env = gym.make(metadata["env_id"])
-        saved = metadata["policy"]
-        policy = policy_class(saved["name"])(**saved["config"])
-        policy.parameters = arrays["parameters"]
-        learner = cls(env, policy, **metadata["hyperparameters"])
-        learner.policy_name = saved["name"]
-        learner.episode_returns = arrays["episode_returns"].tolist()
-        learner.episode_lengths = arrays["episode_lengths"].tolist()
-        learner.num_timesteps = int(metadata["num_timesteps"])
-        learner.action_rng = generator_from_state(metadata["action_rng"])
-        learner._restore(arrays, metadata)
+        """Rebuild a learner saved by :meth:`save`, ready to go on learning exactly.
+
+        Without ``env``, the file's registered env id is made. The policy is sized by the
+        env: a file whose policy has other sizes, or other parameters than it declares, is
+        refused before the policy is built.
+        """
+        saved = load_file(path, learner=cls.__name__)
+        env = env_for_file(saved, env)
+        with saved.reading():
+            hyperparameters = dict(saved.config)
+            described = hyperparameters.pop("policy")
+            parameters = saved.array("parameters", kind="f")
+            policy = _saved_policy(described["name"], described["config"], env, parameters)
+            learner = cls(env, policy, **hyperparameters)
+            learner.policy_name = described["name"]
+            returns = saved.array("episode_returns", kind="f")
+            learner.episode_returns = returns.tolist()
+            learner.episode_lengths = saved.array(
+                "episode_lengths", shape=returns.shape, kind="iu"
+            ).tolist()
+            learner.num_timesteps = int(saved.state["num_timesteps"])
+            learner.action_rng = generator_from_state(saved.state["action_rng"])
+            learner._restore(saved.arrays, saved.state)
         return learner
 
     def __repr__(self) -> str:

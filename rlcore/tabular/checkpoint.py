@@ -19,8 +19,8 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 import numpy as np
 
-from rlcore.envs import TabularEnv
-from rlcore.saving import load_file, save_file
+from rlcore.envs import TabularEnv, env_for_file
+from rlcore.saving import SavedFile, load_file, save_file
 from rlcore.seeding import generator_from_state, generator_state
 from rlcore.tabular.exploration import exploration_from_dict
 from rlcore.tabular.schedules import schedule_from_dict
@@ -30,11 +30,6 @@ if TYPE_CHECKING:
     from rlcore.tabular.learners import TabularLearner
 
 __all__ = ["load_learner", "save_learner"]
-
-
-def _env_id(env: gym.Env[Any, Any]) -> str | None:
-    spec = getattr(env, "spec", None)
-    return None if spec is None else str(spec.id)
 
 
 def _env_snapshot(learner: TabularLearner) -> dict[str, Any] | None:
@@ -57,10 +52,7 @@ def save_learner(learner: TabularLearner, path: str | os.PathLike[str]) -> None:
         "episode_returns": np.asarray(learner.episode_returns, dtype=np.float64),
         "episode_lengths": np.asarray(learner.episode_lengths, dtype=np.int64),
     }
-    metadata = {
-        "learner": type(learner).__name__,
-        "hyperparameters": learner.hyperparameters(),
-        "env_id": _env_id(learner.env),
+    state = {
         "num_timesteps": learner.num_timesteps,
         "stream": learner._stream.state(),
         "env_seeded": learner._env_seeded,
@@ -72,38 +64,48 @@ def save_learner(learner: TabularLearner, path: str | os.PathLike[str]) -> None:
             "pending": list(learner._pending),
         },
     }
-    save_file(path, arrays, metadata)
+    save_file(
+        path,
+        arrays,
+        learner=type(learner).__name__,
+        config=learner.hyperparameters(),
+        state=state,
+        env=learner.env,
+    )
 
 
 def load_learner(
     cls: type[TabularLearner], path: str | os.PathLike[str], env: gym.Env[Any, Any] | None
 ) -> TabularLearner:
     """Rebuild a learner saved by :func:`save_learner`, ready to go on learning."""
-    arrays, metadata = load_file(path)
-    saved = metadata["learner"]
-    if saved != cls.__name__ and cls.__name__ != "TabularLearner":
-        raise ValueError(f"{os.fspath(path)!r} holds a {saved}, not a {cls.__name__}")
     from rlcore.tabular.learners import LEARNERS
 
-    learner_class = {c.__name__: c for c in LEARNERS.values()}[saved]
-    if env is None:
-        if metadata["env_id"] is None:
-            raise ValueError(f"{os.fspath(path)!r} names no registered env id; pass env=")
-        env = gym.make(metadata["env_id"])
-    learner = _construct(learner_class, env, metadata["hyperparameters"])
-    if learner.q_values.shape != arrays["q_values"].shape:
-        raise ValueError(
-            f"the saved Q-table has shape {arrays['q_values'].shape}; this env needs "
-            f"{learner.q_values.shape}"
-        )
-    learner.q_values[...] = arrays["q_values"]
-    learner.visits[...] = arrays["visits"]
-    learner.episode_returns = arrays["episode_returns"].tolist()
-    learner.episode_lengths = arrays["episode_lengths"].tolist()
-    learner.num_timesteps = int(metadata["num_timesteps"])
-    learner._stream = UniformStream.from_state(metadata["stream"])
-    _restore_episode(learner, metadata)
+    classes = {c.__name__: c for c in LEARNERS.values()}
+    wanted = tuple(classes) if cls.__name__ == "TabularLearner" else cls.__name__
+    saved = load_file(path, learner=wanted)
+    env = env_for_file(saved, env)
+    with saved.reading():
+        learner = _construct(classes[saved.learner], env, saved.config)
+        shape = learner.q_values.shape
+        learner.q_values[...] = saved.array("q_values", shape=shape, kind="f")
+        learner.visits[...] = saved.array("visits", shape=shape, kind="iu")
+        returns = saved.array("episode_returns", kind="f")
+        lengths = saved.array("episode_lengths", shape=returns.shape, kind="iu")
+        learner.episode_returns = returns.tolist()
+        learner.episode_lengths = lengths.tolist()
+        learner.num_timesteps = _count(saved.state["num_timesteps"], "num_timesteps")
+        learner._stream = UniformStream.from_state(saved.state["stream"])
+        _restore_episode(learner, saved)
     return learner
+
+
+def _count(value: Any, name: str, high: int | None = None) -> int:
+    """A saved non-negative int (below ``high`` when given), or a ValueError naming it."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ValueError(f"{name} must be a non-negative int; got {value!r}")
+    if high is not None and value >= high:
+        raise ValueError(f"{name} must be below {high}; got {value!r}")
+    return value
 
 
 def _construct(
@@ -120,15 +122,22 @@ def _construct(
     )
 
 
-def _restore_episode(learner: TabularLearner, metadata: dict[str, Any]) -> None:
-    episode, snapshot = metadata["episode"], metadata["env"]
-    learner._env_seeded = bool(metadata["env_seeded"])
-    learner._observation = episode["observation"]
+def _restore_episode(learner: TabularLearner, saved: SavedFile) -> None:
+    episode, snapshot = saved.state["episode"], saved.state["env"]
+    learner._env_seeded = bool(saved.state["env_seeded"])
+    observation = episode["observation"]
+    learner._observation = (
+        None if observation is None else _count(observation, "state", learner.num_states)
+    )
     learner._episode_return = float(episode["return"])
-    learner._episode_length = int(episode["length"])
-    learner._pending = (int(episode["pending"][0]), int(episode["pending"][1]))
+    learner._episode_length = _count(episode["length"], "episode length")
+    state, action = (int(value) for value in episode["pending"])
+    if not (-1 <= state < learner.num_states and -1 <= action < learner.num_actions):
+        raise ValueError(f"the pending step {episode['pending']!r} is outside the env's spaces")
+    learner._pending = (state, action)
     if snapshot is None:
         return
+    _count(snapshot["state"] if snapshot["state"] is not None else 0, "state", learner.num_states)
     in_episode = learner._observation is not None
     if learner._simulator is not None:
         learner._simulator.restore(snapshot, in_episode)

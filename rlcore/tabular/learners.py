@@ -30,7 +30,6 @@ from typing import Any, ClassVar, Literal
 import gymnasium as gym
 import numpy as np
 
-from rlcore.envs import check_discrete_action
 from rlcore.mdp import greedy_policy
 from rlcore.seeding import spawn_seeds
 from rlcore.tabular.exploration import Exploration, as_exploration, choose, strategy_probabilities
@@ -39,12 +38,14 @@ from rlcore.tabular.simulator import TabularSimulator, fast_path_env
 from rlcore.tabular.stopping import StoppingRules, StopReason
 from rlcore.tabular.streams import UniformStream
 from rlcore.tabular.updates import expected_value, td_update
+from rlcore.validation import check_discrete, check_env
 
 __all__ = ["ExpectedSarsa", "QLearning", "Sarsa", "TabularLearner", "check_tabular_spaces"]
 
 
 def check_tabular_spaces(env: gym.Env[Any, Any], learner: str) -> tuple[int, int]:
     """(S, A) of an env with Discrete observation and action spaces starting at 0, or raise."""
+    check_env(env, learner)
     spaces = {"observation": env.observation_space, "action": env.action_space}
     for what, space in spaces.items():
         if not isinstance(space, gym.spaces.Discrete):
@@ -144,7 +145,7 @@ class TabularLearner:
     # -- acting -------------------------------------------------------------------------
     def act(self, state: Any) -> int:
         """The exploring action in ``state`` (epsilon-greedy by default, ties at random)."""
-        state = check_discrete_action(state, self.env.observation_space)
+        state = check_discrete(state, self.env.observation_space, "state")
         pending_state, pending_action = self._pending
         if pending_state == state and pending_action >= 0:
             self._pending = (-1, -1)
@@ -154,7 +155,7 @@ class TabularLearner:
 
     def predict(self, state: Any) -> int:
         """The greedy action in ``state``, ties toward the lowest action (deterministic)."""
-        state = check_discrete_action(state, self.env.observation_space)
+        state = check_discrete(state, self.env.observation_space, "state")
         return int(np.argmax(self.q_values[state]))
 
     def policy(self) -> np.ndarray:
@@ -176,9 +177,9 @@ class TabularLearner:
 
         Q(s, a) <- (1 - alpha) Q(s, a) + alpha (r + gamma (1 - terminated) V(s')).
         """
-        state = check_discrete_action(state, self.env.observation_space)
-        action = check_discrete_action(action, self.env.action_space)
-        next_state = check_discrete_action(next_state, self.env.observation_space)
+        state = check_discrete(state, self.env.observation_space, "state")
+        action = check_discrete(action, self.env.action_space, "action")
+        next_state = check_discrete(next_state, self.env.observation_space, "next_state")
         self.visits[state, action] += 1
         alpha = self._alpha(int(self.visits[state, action]))
         self.num_timesteps += 1
@@ -225,7 +226,7 @@ class TabularLearner:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str], env: gym.Env[Any, Any] | None = None) -> Any:
-        """Load a saved learner; ``env`` defaults to ``gymnasium.make`` of the saved env id."""
+        """Load a saved learner; without ``env``, the file's registered env id is made."""
         from rlcore.tabular.checkpoint import load_learner
 
         return load_learner(cls, path, env)

@@ -25,6 +25,8 @@ __all__ = ["UniformStream"]
 
 #: Default block size: a multiple of 2, since each epsilon-greedy choice takes two uniforms.
 DEFAULT_BLOCK = 4096
+#: The largest block a saved state may ask for (a file never sizes an allocation freely).
+MAX_BLOCK = 1 << 20
 
 
 class UniformStream:
@@ -72,10 +74,15 @@ class UniformStream:
     @classmethod
     def from_state(cls, state: dict[str, Any]) -> UniformStream:
         """Rebuild a stream from :meth:`state`, positioned exactly where it was."""
-        stream = cls(generator_from_state(state["block_state"]), block=int(state["block"]))
-        if int(state["position"]) < stream.block:  # a block was drawn: draw it again
+        block, position = state["block"], state["position"]
+        for name, value, high in (("block", block, MAX_BLOCK), ("position", position, block)):
+            if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= high:
+                raise ValueError(f"a uniform stream's {name} must be an int in [0, {high}]; "
+                                 f"got {value!r}")
+        stream = cls(generator_from_state(state["block_state"]), block=block)
+        if position < stream.block:  # a block was drawn: draw it again
             stream.refill()
-            stream.position = int(state["position"])
+            stream.position = position
         return stream
 
     @classmethod

@@ -94,7 +94,7 @@ def test_save_load_continues_identically(name, tmp_path):
 
 def test_load_rejects_other_agent(tmp_path):
     UCB1(3).save(tmp_path / "ucb.safetensors")
-    with pytest.raises(ValueError, match="holds a 'UCB1' agent, not 'KLUCB'"):
+    with pytest.raises(ValueError, match="holds a UCB1, not a KLUCB"):
         KLUCB.load(tmp_path / "ucb.safetensors")
 
 

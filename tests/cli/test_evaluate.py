@@ -35,4 +35,5 @@ def test_evaluate_refuses_files_that_are_not_learners(tmp_path):
     path = str(tmp_path / "plain.safetensors")
     plain_save({"x": np.zeros(1)}, path)
     result = CliRunner().invoke(main, ["evaluate", path, "--env", "FrozenLake-v1"])
-    assert result.exit_code == 2 and "not an rlcore file" in result.output
+    assert result.exit_code == 1 and "not an rlcore file" in result.output
+    assert result.output.count("\n") == 1 and result.output.startswith("Error: ")

@@ -27,7 +27,7 @@ def test_solve_hallway_with_gamma_and_policy_iteration():
 
 
 def test_solve_errors_are_clear():
-    assert "doesn't exist" in run("solve", "Nope-v0").output
+    assert "unknown env id 'Nope-v0'" in run("solve", "Nope-v0").output
     assert "has no model" in run("solve", "CartPole-v1").output
     assert "needs gamma < 1" in run("solve", "rlcore/Hallway-v0", "--gamma", "1").output
     assert run("solve", "FrozenLake-v1", "--gamma", "2").exit_code == 2

@@ -11,7 +11,7 @@ torch.set_num_threads(1)
 
 from rlcore.deep import DQN  # noqa: E402
 from rlcore.envs import ChainEnv  # noqa: E402
-from rlcore.saving import load_file  # noqa: E402
+from rlcore.saving import FileFormatError, load_file  # noqa: E402
 
 SETTINGS = {
     "learning_starts": 100,
@@ -53,8 +53,7 @@ def test_resume_in_a_fresh_process_equals_an_unbroken_run(tmp_path):
     unbroken = deterministic(lambda: make().learn(600))
     path = tmp_path / "dqn.safetensors"
     deterministic(lambda: make().learn(333)).save(path)  # mid-episode, mid-schedule
-    _, metadata = load_file(path)
-    assert metadata["episode"]["in_progress"]
+    assert load_file(path).state["episode"]["in_progress"]
     result = subprocess.run(
         [sys.executable, "-c", RESUME, str(path), "267"],
         capture_output=True,
@@ -133,6 +132,6 @@ def test_loading_the_wrong_kind_of_file_is_refused(tmp_path):
     from rlcore.saving import save_file
 
     path = tmp_path / "other.safetensors"
-    save_file(path, {"x": np.zeros(1)}, {"class": "QLearning"})
-    with pytest.raises(ValueError, match="'QLearning'"):
+    save_file(path, {"x": np.zeros(1)}, learner="QLearning", config={})
+    with pytest.raises(FileFormatError, match="holds a QLearning, not a DQN"):
         DQN.load(path, env=ChainEnv(4))

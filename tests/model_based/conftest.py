@@ -28,12 +28,13 @@ def _make_env(name: str) -> Any:
 
 
 def _assert_same_checkpoint(first: Path, second: Path) -> None:
-    arrays_a, meta_a = load_file(first)
-    arrays_b, meta_b = load_file(second)
-    assert arrays_a.keys() == arrays_b.keys()
-    for name in arrays_a:
-        np.testing.assert_array_equal(arrays_a[name], arrays_b[name], err_msg=name)
-    assert meta_a == meta_b
+    a, b = load_file(first), load_file(second)
+    assert a.arrays.keys() == b.arrays.keys()
+    for name in a.arrays:
+        np.testing.assert_array_equal(a.arrays[name], b.arrays[name], err_msg=name)
+    assert (a.learner, a.config, a.state, a.env, a.spaces) == (
+        b.learner, b.config, b.state, b.env, b.spaces
+    )
 
 
 @pytest.fixture

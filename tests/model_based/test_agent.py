@@ -9,6 +9,7 @@ from rlcore.evaluation import ExactReference
 from rlcore.evaluation.diagnostics import ExactDiagnostics
 from rlcore.mdp import value_iteration
 from rlcore.model_based import ModelBasedAgent
+from rlcore.saving import FileFormatError
 from rlcore.tabular import Linear
 
 
@@ -104,7 +105,7 @@ def test_load_without_env_uses_the_registered_id(tmp_path: Path) -> None:
     loaded = ModelBasedAgent.load(tmp_path / "agent.safetensors")
     assert loaded.num_states == 64
     assert loaded.predict(0) == agent.predict(0)
-    with pytest.raises(ValueError, match="holds a 'ModelBasedAgent'"):
+    with pytest.raises(FileFormatError, match="holds a ModelBasedAgent, not a DynaQ"):
         from rlcore.model_based import DynaQ
 
         DynaQ.load(tmp_path / "agent.safetensors")
@@ -159,7 +160,8 @@ def test_sparse_model_for_a_large_env() -> None:
 
 def test_load_into_a_different_env_raises(tmp_path: Path) -> None:
     ModelBasedAgent(gym.make("FrozenLake-v1"), seed=0).learn(50).save(tmp_path / "a.safetensors")
-    with pytest.raises(ValueError, match="env has 5 states and 2 actions; the file has 16 and 4"):
+    message = r"saved for FrozenLake-v1 \(observations Discrete\(16\), actions Discrete\(4\)\)"
+    with pytest.raises(FileFormatError, match=message):
         ModelBasedAgent.load(tmp_path / "a.safetensors", env=HallwayEnv())
 
 

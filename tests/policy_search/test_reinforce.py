@@ -103,7 +103,7 @@ def test_resume_mid_batch_equals_an_uninterrupted_run(tmp_path, baseline):
 def test_load_checks_the_learner_and_env(tmp_path):
     env = ChainEnv(4)
     Reinforce(env, "tabular_softmax").learn(episodes=2).save(tmp_path / "r.safetensors")
-    with pytest.raises(ValueError, match="names no registered env id"):
+    with pytest.raises(ValueError, match="env that has no registered id; pass env="):
         Reinforce.load(tmp_path / "r.safetensors")
     loaded = Reinforce.load(tmp_path / "r.safetensors", env=env)
     assert loaded.episode_lengths and loaded.policy_name == "tabular_softmax"

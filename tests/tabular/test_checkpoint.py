@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from rlcore.envs import HallwayEnv
+from rlcore.saving import FileFormatError
 from rlcore.tabular import ExpectedSarsa, Linear, QLearning, Sarsa, VisitCount
 
 KWARGS = {"learning_rate": VisitCount(0.8), "epsilon": Linear(1.0, 0.1, 3000), "seed": 3}
@@ -57,7 +58,7 @@ def test_load_checks_the_class_and_the_env(tmp_path: Path) -> None:
         Sarsa.load(tmp_path / "q.safetensors", env=HallwayEnv())
     with pytest.raises(ValueError, match="pass env="):
         QLearning.load(tmp_path / "q.safetensors")
-    with pytest.raises(ValueError, match="shape"):
+    with pytest.raises(FileFormatError, match=r"observations Discrete\(5\), actions Discrete\(2\)"):
         QLearning.load(tmp_path / "q.safetensors", env=HallwayEnv(6))
 
 
@@ -66,5 +67,5 @@ def test_the_file_holds_no_code(tmp_path: Path) -> None:
     data = (tmp_path / "q.safetensors").read_bytes()
     header = json.loads(data[8 : 8 + int.from_bytes(data[:8], "little")])
     metadata = json.loads(header["__metadata__"]["rlcore"])
-    assert metadata["learner"] == "QLearning" and metadata["env_id"] == "FrozenLake-v1"
+    assert metadata["class"] == "QLearning" and metadata["env"]["id"] == "FrozenLake-v1"
     assert b"pickle" not in data and not list(tmp_path.glob(".*.tmp"))
