@@ -450,8 +450,13 @@ def load_file(
     if metadata.get(_CHECKSUM_KEY) != _checksum(metadata[_METADATA_KEY], arrays):
         raise FileFormatError(name, "its checksum does not match: the file was changed or damaged")
     _check_env_entry(name, body["env"])
-    if body["spaces"] is not None and not isinstance(body["spaces"], dict):
-        raise FileFormatError(name, "its spaces entry is not a JSON object")
+    spaces = body["spaces"]
+    if spaces is not None and not (
+        isinstance(spaces, dict)
+        and set(spaces) == {"observation", "action"}
+        and all(isinstance(v, dict) and isinstance(v.get("type"), str) for v in spaces.values())
+    ):
+        raise FileFormatError(name, f"its spaces entry is malformed: {spaces!r}")
     wanted = (learner,) if isinstance(learner, str) else tuple(learner or ())
     if wanted and body["class"] not in wanted:
         raise FileFormatError(

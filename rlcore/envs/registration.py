@@ -112,7 +112,15 @@ def _matches(value: Any, types: tuple[type, ...]) -> bool:
 
 def _parameters(spec: gym.envs.registration.EnvSpec) -> Mapping[str, inspect.Parameter] | None:
     entry = spec.entry_point
-    creator: Any = gym.envs.registration.load_env_creator(entry) if isinstance(entry, str) else entry
+    try:
+        creator: Any = (
+            gym.envs.registration.load_env_creator(entry) if isinstance(entry, str) else entry
+        )
+    except Exception as error:  # a registered env whose own module or dependency is missing
+        raise ValueError(
+            f"{spec.id} is registered but cannot be loaded: {type(error).__name__}: "
+            f"{str(error).splitlines()[0] if str(error) else ''}"
+        ) from None
     try:
         return inspect.signature(creator).parameters
     except (TypeError, ValueError):
