@@ -3,6 +3,10 @@
 With no file it runs the built-in suite (the chapter's story in one run). The results store
 and the report go to ``--out`` (default ``runs/<name>-<timestamp>``); running again with the
 same ``--out`` resumes: finished runs are skipped, failed or killed ones redone.
+
+Everything is checked before anything is written
+(:func:`rlcore.evaluation.preflight.check_experiment`): a bad file, backend or folder is one
+``Error:`` line and leaves no folder behind.
 """
 
 from __future__ import annotations
@@ -13,26 +17,54 @@ from pathlib import Path
 
 import click
 
-from rlcore.evaluation.experiment import Experiment, ExperimentError, expand_runs
-from rlcore.evaluation.experiment_file import builtin_suite_text, parse_experiment
+from rlcore.evaluation.experiment import Experiment, ExperimentError
+from rlcore.evaluation.experiment_file import (
+    builtin_suite_text,
+    parse_experiment,
+    read_experiment_text,
+)
+from rlcore.evaluation.preflight import MAX_RUNS, cells, check_experiment
 from rlcore.evaluation.registry import LEARNERS
 from rlcore.evaluation.runner import BACKENDS, ExperimentResult, run_experiment
+from rlcore.evaluation.store import ResultsStore
 
 __all__ = ["experiment"]
 
 
 def _load(file: Path | None) -> tuple[Experiment, str]:
-    if file is None:
-        text, source = builtin_suite_text(), "rlcore/experiments/builtin.toml"
-    else:
-        try:
-            text, source = file.read_text(encoding="utf-8"), str(file)
-        except OSError as error:
-            raise click.BadParameter(f"cannot read {file}: {error}", param_hint="FILE") from None
+    """The parsed experiment and its text; a ClickException (one line) if it is invalid."""
     try:
+        if file is None:
+            text, source = builtin_suite_text(), "rlcore/experiments/builtin.toml"
+        else:
+            text, source = read_experiment_text(file), str(file)
         return parse_experiment(text, source=source), text
     except ExperimentError as error:
         raise click.ClickException(str(error)) from None
+
+
+def _print_cells(spec: Experiment, total: int) -> None:
+    """One line per grid cell with its number of seeds, then the total: no run is made."""
+    for grid, env, entry in cells(spec):
+        seeds = f"{grid.seeds} seed" + ("" if grid.seeds == 1 else "s")
+        click.echo(f"{grid.name}/{env.label}/{entry.label}: {seeds}")
+    click.echo(f"{total} runs in {len(spec.grids)} grids")
+
+
+def _report_failures(result: ExperimentResult, folder: Path) -> None:
+    """How many runs failed, the first one's key and error line, and where to see the rest."""
+    with ResultsStore(result.store) as store:
+        failed = [run for run in store.runs() if run["status"] == "failed"]
+    first = ""
+    if failed:
+        lines = str(failed[0]["error"] or "no error recorded").strip().splitlines() or [""]
+        first = f"; the first, {failed[0]['key']}: {lines[0]}"
+    click.echo(f"{result.failed} runs failed{first}", err=True)
+    click.echo(
+        f"see every error: rlcore report {folder} --errors; "
+        f"run again with --out {folder} to retry the failed runs",
+        err=True,
+    )
 
 
 def _list_learners() -> None:
@@ -49,7 +81,7 @@ def _summarise(result: ExperimentResult) -> None:
 
 
 @click.command()
-@click.argument("file", required=False, type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("file", required=False, type=click.Path(path_type=Path))
 @click.option(
     "--backend",
     type=click.Choice(BACKENDS),
@@ -66,7 +98,7 @@ def _summarise(result: ExperimentResult) -> None:
 @click.option("--address", default=None, help="Ray cluster to join (with --backend ray).")
 @click.option(
     "--out",
-    type=click.Path(file_okay=False, path_type=Path),
+    type=click.Path(path_type=Path),
     default=None,
     help="Experiment folder (default runs/<name>-<timestamp>); reuse it to resume.",
 )
@@ -77,7 +109,16 @@ def _summarise(result: ExperimentResult) -> None:
     help="Write report.html and the figures when the runs are done.",
 )
 @click.option("--progress/--no-progress", default=True, show_default=True)
-@click.option("--dry-run", is_flag=True, help="Validate the file and list the runs; run nothing.")
+@click.option(
+    "--dry-run",
+    is_flag=True,
+    help="Check everything (envs, learners, size, backend, folder), list the cells; run nothing.",
+)
+@click.option(
+    "--allow-large",
+    is_flag=True,
+    help=f"Accept more than {MAX_RUNS:,} runs (cells x seeds).",
+)
 @click.option("--list-learners", is_flag=True, help="List the learner names a file may use.")
 def experiment(
     file: Path | None,
@@ -88,6 +129,7 @@ def experiment(
     report: bool,
     progress: bool,
     dry_run: bool,
+    allow_large: bool,
     list_learners: bool,
 ) -> None:
     """Run the grid in FILE (TOML), or the built-in suite when FILE is omitted."""
@@ -95,36 +137,47 @@ def experiment(
         _list_learners()
         return
     if address is not None and backend != "ray":
-        raise click.UsageError("--address needs --backend ray")
+        raise click.ClickException("--address needs --backend ray")
     spec, text = _load(file)
-    runs = expand_runs(spec)
-    if dry_run:
-        for run in runs:
-            click.echo(run.key)
-        click.echo(f"{len(runs)} runs in {len(spec.grids)} grids")
-        return
     folder = out or Path("runs") / f"{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    click.echo(f"experiment {spec.name!r}: {len(runs)} runs, backend {backend}, folder {folder}")
-    result = run_experiment(
-        spec,
-        folder,
-        backend=backend,
-        workers=workers,
-        address=address,
-        progress=progress,
-        source_text=text,
-    )
+    try:  # everything, before the store (or anything else) is created
+        total = check_experiment(
+            spec, backend=backend, folder=folder, max_runs=None if allow_large else MAX_RUNS
+        )
+    except ExperimentError as error:
+        raise click.ClickException(str(error)) from None
+    if dry_run:
+        _print_cells(spec, total)
+        return
+    click.echo(f"experiment {spec.name!r}: {total} runs, backend {backend}, folder {folder}")
+    try:
+        result = run_experiment(
+            spec,
+            folder,
+            backend=backend,
+            workers=workers,
+            address=address,
+            progress=progress,
+            source_text=text,
+        )
+    except ValueError as error:  # ExperimentError, a store that is locked or not rlcore's
+        raise click.ClickException(" ".join(str(error).split())) from None
+    _finish(result, folder, report)
+
+
+def _finish(result: ExperimentResult, folder: Path, report: bool) -> None:
+    """Summary, report, failures; exit 130 when interrupted, 1 when a run failed."""
     _summarise(result)
     if result.interrupted:
         click.echo(f"stopped early; finished runs are kept. Resume with: --out {folder}", err=True)
         sys.exit(130)
-    if report:
+    if report and result.skipped + result.finished == 0:
+        click.echo("no report: no run has finished", err=True)
+    elif report:
         from rlcore.evaluation.report import write_report
 
         written = write_report(folder)
         click.echo(f"report: {written.html} ({len(written.figures)} figures)")
     if result.failed:
-        click.echo(
-            f"{result.failed} runs failed; run again with --out {folder} to retry them", err=True
-        )
+        _report_failures(result, folder)
         sys.exit(1)

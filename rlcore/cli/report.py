@@ -1,4 +1,7 @@
-"""``rlcore report EXPERIMENT_DIR``: figures and a self-contained report.html from the store."""
+"""``rlcore report EXPERIMENT_DIR``: figures and a self-contained report.html from the store.
+
+``--errors`` instead prints each failed run's key and full error text, and writes nothing.
+"""
 
 from __future__ import annotations
 
@@ -31,10 +34,22 @@ __all__ = ["report"]
     is_flag=True,
     help="Also export TensorBoard event files to OUT/tensorboard (needs tensorboard).",
 )
-def report(folder: Path, out: Path | None, csv_export: bool, tensorboard: bool) -> None:
+@click.option(
+    "--errors",
+    is_flag=True,
+    help="Print each failed run's key and error text instead; write nothing.",
+)
+def report(
+    folder: Path, out: Path | None, csv_export: bool, tensorboard: bool, errors: bool
+) -> None:
     """Write report.html and PNG figures for the experiment in FOLDER."""
     if not (folder / STORE_NAME).exists():
         raise click.ClickException(f"{folder} has no results store ({STORE_NAME})")
+    if errors:
+        if out is not None or csv_export or tensorboard:
+            raise click.ClickException("--errors writes nothing: drop --out, --csv, --tensorboard")
+        _print_errors(folder)
+        return
     target = out or folder
     written = write_report(folder, out=target)
     click.echo(f"report: {written.html} ({len(written.figures)} figures)")
@@ -49,3 +64,17 @@ def report(folder: Path, out: Path | None, csv_export: bool, tensorboard: bool) 
                 except RuntimeError as error:
                     raise click.ClickException(str(error)) from None
                 click.echo(f"tensorboard: {target / 'tensorboard'} ({len(runs)} runs)")
+
+
+def _print_errors(folder: Path) -> None:
+    """Each failed run's key, then its error text indented; then how many failed."""
+    try:
+        with ResultsStore(folder / STORE_NAME) as store:
+            failed = [run for run in store.runs() if run["status"] == "failed"]
+    except ValueError as error:  # a store that is not rlcore's, or is corrupt
+        raise click.ClickException(" ".join(str(error).split())) from None
+    for run in failed:
+        click.echo(run["key"])
+        for line in str(run["error"] or "no error recorded").splitlines():
+            click.echo(f"    {line}")
+    click.echo(f"{len(failed)} failed runs in {folder}")

@@ -19,7 +19,10 @@ The format (read with :mod:`tomllib`; no code, no eval)::
 
 ``env`` may be one table or an array of tables; a bandit problem is
 ``{ bandit = "bernoulli", means = [0.1, 0.5, 0.9] }`` (or ``"gaussian"`` with ``std``).
-Every error names the file, the key and the bad value.
+Every error names the file, the key and the bad value. Parsing checks the file's shape, the
+hyperparameters' types and ranges (each config dataclass's own checks) and that labels are
+distinct; :func:`rlcore.evaluation.preflight.check_experiment` then builds every env and
+learner once, before anything runs.
 
 >>> text = '''
 ... [experiment]
@@ -66,7 +69,13 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-__all__ = ["builtin_suite", "builtin_suite_text", "load_experiment", "parse_experiment"]
+__all__ = [
+    "builtin_suite",
+    "builtin_suite_text",
+    "load_experiment",
+    "parse_experiment",
+    "read_experiment_text",
+]
 
 
 # -- validation helpers ------------------------------------------------------------------
@@ -78,6 +87,10 @@ class _Checker:
 
     def fail(self, key: str, problem: str, value: Any) -> ExperimentError:
         return ExperimentError(f"{self.source}: {key}: {problem}; got {value!r}")
+
+    def refuse(self, key: str, message: str) -> ExperimentError:
+        """An error whose message already quotes the value (a config's own check)."""
+        return ExperimentError(f"{self.source}: {key}: {' '.join(message.split())}")
 
     def table(self, value: Any, key: str) -> dict[str, Any]:
         if not isinstance(value, dict):
@@ -105,6 +118,21 @@ class _Checker:
             raise self.fail(key, "must be a non-empty string", value)
         return value
 
+    def label(self, value: Any, key: str) -> str:
+        label = self.text(value, key)
+        if "/" in label:
+            raise self.fail(key, "must not contain '/' (it separates a run key's parts)", label)
+        return label
+
+    def distinct(self, labels: list[tuple[str, str]], what: str) -> None:
+        """Refuse the first (key, label) whose label an earlier one already has."""
+        seen: set[str] = set()
+        for key, label in labels:
+            if label in seen:
+                problem = f"two {what} of this grid share the label {label!r}; give each its own"
+                raise self.fail(key, problem, label)
+            seen.add(label)
+
 
 def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9._=\[\],-]+", "-", text).strip("-")
@@ -118,7 +146,7 @@ def _env(check: _Checker, value: Any, key: str) -> EnvSpec:
         check.only(table, key, ("id", "kwargs", "label"))
         env_id = check.text(table["id"], f"{key}.id")
         make_kwargs = check.table(table.get("kwargs", {}), f"{key}.kwargs")
-        label = check.text(table.get("label", _slug(env_id)), f"{key}.label")
+        label = check.label(table.get("label", _slug(env_id)), f"{key}.label")
         return EnvSpec(label, id=env_id, kwargs=dict(make_kwargs))
     check.only(table, key, ("bandit", "means", "std", "label"))
     family = table["bandit"]
@@ -135,7 +163,7 @@ def _env(check: _Checker, value: Any, key: str) -> EnvSpec:
         if family != "gaussian":
             raise check.fail(f"{key}.std", "only a gaussian bandit has a std", table["std"])
         kwargs["std"] = check.number(table["std"], f"{key}.std")
-    label = check.text(table.get("label", family), f"{key}.label")
+    label = check.label(table.get("label", family), f"{key}.label")
     return EnvSpec(label, bandit=family, kwargs=kwargs)
 
 
@@ -200,8 +228,12 @@ def _learners(check: _Checker, value: Any, key: str, env_kinds: set[str]) -> lis
     if not isinstance(value, list) or not value:
         raise check.fail(key, "must be one or more [[grid.learner]] tables", value)
     entries: list[LearnerEntry] = []
+    labels: list[tuple[str, str]] = []
     for index, item in enumerate(value):
-        entries.extend(_learner(check, item, f"{key}[{index}]", env_kinds))
+        made = _learner(check, item, f"{key}[{index}]", env_kinds)
+        entries.extend(made)
+        labels.extend((f"{key}[{index}].label", entry.label) for entry in made)
+    check.distinct(labels, "learners")
     return entries
 
 
@@ -215,18 +247,8 @@ def _learner(check: _Checker, value: Any, key: str, env_kinds: set[str]) -> list
     wanted = "bandit" if spec.kind == "bandit" else "mdp"
     if env_kinds != {wanted}:
         raise check.fail(f"{key}.name", f"{name!r} needs {wanted} environments only", name)
-    label = check.text(table.pop("label", name), f"{key}.label")
-    types = {item.name: str(item.type) for item in fields(spec.config_type)}
-    check.only(table, key, tuple(types))
-    axes: list[list[tuple[str, Any]]] = []
-    for param, raw in table.items():
-        options = raw if _is_sweep(types[param], raw) else [raw]
-        if not options:
-            raise check.fail(f"{key}.{param}", "a sweep needs at least one value", raw)
-        for option in options:
-            if not _type_accepts(types[param], option):
-                raise check.fail(f"{key}.{param}", f"must be of type {types[param]}", option)
-        axes.append([(param, option) for option in options])
+    label = check.label(table.pop("label", name), f"{key}.label")
+    axes = _axes(check, spec, table, key)
     swept = [axis[0][0] for axis in axes if len(axis) > 1]
     entries = []
     for combination in itertools.product(*axes):
@@ -241,6 +263,28 @@ def _learner(check: _Checker, value: Any, key: str, env_kinds: set[str]) -> list
     return entries
 
 
+def _axes(
+    check: _Checker, spec: LearnerSpec, table: dict[str, Any], key: str
+) -> list[list[tuple[str, Any]]]:
+    """One list of (field, value) per hyperparameter, each value checked on its own."""
+    types = {item.name: str(item.type) for item in fields(spec.config_type)}
+    check.only(table, key, tuple(types))
+    axes: list[list[tuple[str, Any]]] = []
+    for param, raw in table.items():
+        options = raw if _is_sweep(types[param], raw) else [raw]
+        if not options:
+            raise check.fail(f"{key}.{param}", "a sweep needs at least one value", raw)
+        for option in options:
+            if not _type_accepts(types[param], option):
+                raise check.fail(f"{key}.{param}", f"must be of type {types[param]}", option)
+            try:  # the config's own range check, with this field's key in the message
+                spec.config_type(**{param: option})
+            except (TypeError, ValueError) as error:
+                raise check.refuse(f"{key}.{param}", str(error)) from None
+        axes.append([(param, option) for option in options])
+    return axes
+
+
 def _grid(check: _Checker, value: Any, key: str, seeds: int) -> GridSpec:
     table = check.table(value, key)
     check.only(table, key, ("name", "env", "learner", "budget", "measure", "seeds"))
@@ -253,6 +297,7 @@ def _grid(check: _Checker, value: Any, key: str, seeds: int) -> GridSpec:
     if not isinstance(raw_envs, list) or not raw_envs:
         raise check.fail(f"{key}.env", "must be a table or a non-empty array of tables", raw_envs)
     envs = tuple(_env(check, item, f"{key}.env[{i}]") for i, item in enumerate(raw_envs))
+    check.distinct([(f"{key}.env[{i}].label", env.label) for i, env in enumerate(envs)], "envs")
     kinds = {env.kind for env in envs}
     learners = _learners(check, table.get("learner"), f"{key}.learner", kinds)
     needs_budget = any(learner_spec(entry.name).kind != "solver" for entry in learners)
@@ -298,14 +343,26 @@ def parse_experiment(text: str, *, source: str = "<string>") -> Experiment:
     return Experiment(name, seed, grids, source, description)
 
 
-def load_experiment(path: str | Path) -> Experiment:
-    """Read and validate an experiment file."""
+def read_experiment_text(path: str | Path) -> str:
+    """The text of an experiment file; an ExperimentError naming it if unreadable or not UTF-8."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        data = path.read_bytes()
     except OSError as error:
-        raise ExperimentError(f"{path}: cannot read the experiment file: {error}") from None
-    return parse_experiment(text, source=str(path))
+        reason = error.strerror or str(error)
+        raise ExperimentError(f"{path}: cannot read the experiment file: {reason}") from None
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ExperimentError(
+            f"{path}: is not UTF-8 text (byte {data[error.start]:#04x} at offset {error.start}); "
+            "save the experiment file as UTF-8"
+        ) from None
+
+
+def load_experiment(path: str | Path) -> Experiment:
+    """Read and validate an experiment file (its shape; see also ``check_experiment``)."""
+    return parse_experiment(read_experiment_text(path), source=str(path))
 
 
 def builtin_suite_text() -> str:

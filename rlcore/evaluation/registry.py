@@ -16,6 +16,7 @@ importing the registry never imports torch. Adding a learner adds one row.
 from __future__ import annotations
 
 import importlib
+import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
 from typing import Any, Literal
@@ -43,6 +44,50 @@ __all__ = [
 Kind = Literal["mdp", "bandit", "solver"]
 
 
+# -- range checks of the config fields (run when a config is built: when a file is read) --
+def _number(name: str, value: Any, low: float, high: float, *, open_high: bool = False) -> None:
+    """Refuse ``value`` unless it is a finite number in [low, high] (or [low, high))."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number; got {value!r}")
+    if value < low or value > high or (open_high and value >= high):
+        bracket = ")" if open_high else "]"
+        raise ValueError(f"{name} must be in [{low:g}, {high:g}{bracket}; got {value!r}")
+
+
+def _positive(name: str, value: Any) -> None:
+    """Refuse ``value`` unless it is a finite number > 0."""
+    _number(name, value, 0.0, math.inf)
+    if value <= 0:
+        raise ValueError(f"{name} must be > 0; got {value!r}")
+
+
+def _count(name: str, value: Any, minimum: int) -> None:
+    """Refuse ``value`` unless it is an integer >= minimum."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}; got {value!r}")
+
+
+def _choice(name: str, value: Any, allowed: tuple[Any, ...]) -> None:
+    """Refuse ``value`` unless it is one of ``allowed`` (booleans compared as booleans)."""
+    if not any(
+        value is option or (type(value) is type(option) and value == option) for option in allowed
+    ):
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, allowed))}; got {value!r}")
+
+
+def _learning_rate(value: Any) -> None:
+    """A number in [0, 1], or a schedule string whose values stay in [0, 1]."""
+    if isinstance(value, str):
+        try:
+            smallest, largest = _schedule(value).bounds()
+        except ValueError as error:
+            raise ValueError(f"learning_rate {value!r} is not a valid schedule: {error}") from None
+        if smallest < 0.0 or largest > 1.0:
+            raise ValueError(f"learning_rate must stay in [0, 1]; got {value!r}")
+    else:
+        _number("learning_rate", value, 0.0, 1.0)
+
+
 @dataclass(frozen=True)
 class TabularConfig:
     """Hyperparameters of the tabular TD learners (defaults from API.md)."""
@@ -57,7 +102,10 @@ class TabularConfig:
     """Initial Q-value of every pair (large values are optimistic)."""
 
     def __post_init__(self) -> None:
-        _schedule(self.learning_rate)  # a bad schedule string fails when the file is read
+        _learning_rate(self.learning_rate)  # a bad schedule string fails when the file is read
+        _number("gamma", self.gamma, 0.0, 1.0)
+        _number("epsilon", self.epsilon, 0.0, 1.0)
+        _number("q_init", self.q_init, -math.inf, math.inf)
 
 
 @dataclass(frozen=True)
@@ -77,6 +125,14 @@ class ModelBasedConfig:
     planning_interval: int = 1
     """Re-plan every k steps."""
 
+    def __post_init__(self) -> None:
+        _number("gamma", self.gamma, 0.0, 1.0, open_high=True)
+        _choice("exploration", self.exploration, ("epsilon_greedy", "rmax"))
+        _number("epsilon", self.epsilon, 0.0, 1.0)
+        _number("smoothing", self.smoothing, 0.0, math.inf)
+        _count("known_threshold", self.known_threshold, 1)
+        _count("planning_interval", self.planning_interval, 1)
+
 
 @dataclass(frozen=True)
 class PlanningConfig:
@@ -93,6 +149,13 @@ class PlanningConfig:
     planning_steps: int = 10
     """Simulated updates per real step (Sutton and Barto's n)."""
 
+    def __post_init__(self) -> None:
+        _number("learning_rate", self.learning_rate, 0.0, 1.0)
+        _number("gamma", self.gamma, 0.0, 1.0)
+        _number("epsilon", self.epsilon, 0.0, 1.0)
+        _number("q_init", self.q_init, -math.inf, math.inf)
+        _count("planning_steps", self.planning_steps, 0)
+
 
 @dataclass(frozen=True)
 class SweepingConfig:
@@ -108,6 +171,13 @@ class SweepingConfig:
     """Backups from the priority queue per real step."""
     priority_threshold: float = 1e-6
     """Smallest priority that enters the queue."""
+
+    def __post_init__(self) -> None:
+        _number("gamma", self.gamma, 0.0, 1.0)
+        _number("epsilon", self.epsilon, 0.0, 1.0)
+        _number("q_init", self.q_init, -math.inf, math.inf)
+        _count("planning_steps", self.planning_steps, 0)
+        _positive("priority_threshold", self.priority_threshold)
 
 
 @dataclass(frozen=True)
@@ -127,6 +197,12 @@ class FiniteDifferenceConfig:
     gamma: float = 0.99
     """The discount of the return."""
 
+    def __post_init__(self) -> None:
+        _positive("step_size", self.step_size)
+        _positive("perturbation", self.perturbation)
+        _count("episodes_per_estimate", self.episodes_per_estimate, 1)
+        _number("gamma", self.gamma, 0.0, 1.0)
+
 
 @dataclass(frozen=True)
 class ReinforceConfig:
@@ -141,6 +217,11 @@ class ReinforceConfig:
     baseline: bool | str = True
     """True (running mean), "learned" (linear value), or False."""
 
+    def __post_init__(self) -> None:
+        _positive("learning_rate", self.learning_rate)
+        _number("gamma", self.gamma, 0.0, 1.0)
+        _choice("baseline", self.baseline, (True, False, "running_mean", "learned"))
+
 
 @dataclass(frozen=True)
 class SolverConfig:
@@ -150,6 +231,11 @@ class SolverConfig:
     """Discount; None keeps the model's own (0.99 for Gymnasium's toy-text envs)."""
     tol: float = 1e-8
     """Solver tolerance."""
+
+    def __post_init__(self) -> None:
+        if self.gamma is not None:
+            _number("gamma", self.gamma, 0.0, 1.0)
+        _positive("tol", self.tol)
 
 
 @dataclass(frozen=True)
@@ -164,6 +250,9 @@ class EpsilonGreedyBanditConfig:
     epsilon: float = 0.1
     """Probability of a uniformly random arm."""
 
+    def __post_init__(self) -> None:
+        _number("epsilon", self.epsilon, 0.0, 1.0)
+
 
 @dataclass(frozen=True)
 class ExploreThenCommitConfig:
@@ -172,6 +261,9 @@ class ExploreThenCommitConfig:
     explore_steps: int = 100
     """Rounds of round-robin exploration before committing."""
 
+    def __post_init__(self) -> None:
+        _count("explore_steps", self.explore_steps, 0)
+
 
 @dataclass(frozen=True)
 class KLUCBConfig:
@@ -179,6 +271,9 @@ class KLUCBConfig:
 
     exploration: float = 0.0
     """c in the threshold log(t) + c log(log(t))."""
+
+    def __post_init__(self) -> None:
+        _number("exploration", self.exploration, 0.0, math.inf)
 
 
 @dataclass(frozen=True)
@@ -189,6 +284,10 @@ class ThompsonConfig:
     """alpha of the Beta prior."""
     prior_failures: float = 1.0
     """beta of the Beta prior."""
+
+    def __post_init__(self) -> None:
+        _positive("prior_successes", self.prior_successes)
+        _positive("prior_failures", self.prior_failures)
 
 
 @dataclass(frozen=True)
@@ -203,6 +302,8 @@ class LearnerSpec:
     """``factory(env, config, seed)``: the learner (for bandits ``env`` is the bandit)."""
     summary: str
     """One line for ``rlcore experiment --list``."""
+    extra: str | None = None
+    """The optional dependencies it needs, as rlcore's extra (``"deep"``: torch), or None."""
 
 
 def config_dict(config: Any) -> dict[str, Any]:
@@ -307,13 +408,18 @@ LEARNERS: dict[str, LearnerSpec] = {
         "policy search: finite-difference gradient ascent",
     ),
     "dqn": LearnerSpec(
-        "mdp", _deep_config("DQNConfig"), _planning("rlcore.deep:DQN"), "deep Q-learning (torch)"
+        "mdp",
+        _deep_config("DQNConfig"),
+        _planning("rlcore.deep:DQN"),
+        "deep Q-learning (torch)",
+        extra="deep",
     ),
     "fitted-q": LearnerSpec(
         "mdp",
         _deep_config("FittedQConfig"),
         _planning("rlcore.deep:FittedQ"),
         "fitted Q-learning (torch)",
+        extra="deep",
     ),
     "reinforce": LearnerSpec(
         "mdp",

@@ -13,7 +13,20 @@ from rlcore.evaluation.experiment_file import (
     load_experiment,
     parse_experiment,
 )
-from rlcore.evaluation.registry import LEARNERS, TabularConfig
+from rlcore.evaluation.registry import (
+    LEARNERS,
+    EpsilonGreedyBanditConfig,
+    ExploreThenCommitConfig,
+    FiniteDifferenceConfig,
+    KLUCBConfig,
+    ModelBasedConfig,
+    PlanningConfig,
+    ReinforceConfig,
+    SolverConfig,
+    SweepingConfig,
+    TabularConfig,
+    ThompsonConfig,
+)
 from rlcore.seeding import spawn_seeds
 
 GRID = """
@@ -157,6 +170,33 @@ ERRORS = [
     ("[[grid]]", "runs = 3\n[[grid]]", "runs", "3"),
     ("[[grid]]", "[[grid]]\nseeds = 'two'", "grid[0].seeds", "'two'"),
     ("[[grid.learner]]\nname = \"q-learning\"", "", "grid[0].learner", "None"),
+    # ranges, checked by the config dataclasses as the file is read
+    ('name = "q-learning"', 'name = "q-learning"\ngamma = 1.5', "grid[0].learner[0].gamma",
+     "gamma must be in [0, 1]; got 1.5"),
+    ('name = "q-learning"', 'name = "q-learning"\nlearning_rate = [0.5, 2]',
+     "grid[0].learner[0].learning_rate", "learning_rate must be in [0, 1]; got 2"),
+    ('name = "q-learning"', 'name = "q-learning"\nlearning_rate = "linear:2,0,10"',
+     "grid[0].learner[0].learning_rate", "got 'linear:2,0,10'"),
+    ('name = "q-learning"', 'name = "q-learning"\nepsilon = -0.1', "grid[0].learner[0].epsilon",
+     "got -0.1"),
+    ('name = "q-learning"', 'name = "model-based"\ngamma = 1.0', "grid[0].learner[0].gamma",
+     "gamma must be in [0, 1); got 1.0"),
+    ('name = "q-learning"', 'name = "model-based"\nplanning_interval = 0',
+     "grid[0].learner[0].planning_interval", "got 0"),
+    ('name = "q-learning"', 'name = "dyna-q"\nplanning_steps = -1',
+     "grid[0].learner[0].planning_steps", "got -1"),
+    ('name = "q-learning"', 'name = "value-iteration"\ngamma = 2.0',
+     "grid[0].learner[0].gamma", "got 2.0"),
+    # labels: distinct within a grid, without '/'
+    ('name = "q-learning"', 'name = "q-learning"\n[[grid.learner]]\nname = "q-learning"',
+     "grid[0].learner[1].label", "share the label 'q-learning'"),
+    ('name = "q-learning"', 'name = "q-learning"\nepsilon = [0.2, 0.2]',
+     "grid[0].learner[0].label", "'q-learning[epsilon=0.2]'"),
+    ('env = { id = "rlcore/Hallway-v0" }',
+     'env = [{ id = "rlcore/Hallway-v0" }, { id = "FrozenLake-v1", label = "rlcore-Hallway-v0" }]',
+     "grid[0].env[1].label", "share the label 'rlcore-Hallway-v0'"),
+    ('name = "q-learning"', 'name = "q-learning"\nlabel = "a/b"', "grid[0].learner[0].label",
+     "'a/b'"),
 ]
 
 
@@ -172,6 +212,54 @@ def test_validation_errors_name_file_key_and_value(old, new, key, value):
     assert message.startswith("bad.toml: "), message
     assert key in message, message
     assert value in message, message
+
+
+BAD_CONFIGS = [
+    # (config dataclass, field, a value out of range): each refused naming field and value
+    (TabularConfig, "learning_rate", 1.5),
+    (TabularConfig, "learning_rate", "visit_count:0.3"),
+    (TabularConfig, "gamma", -0.1),
+    (TabularConfig, "epsilon", 2.0),
+    (TabularConfig, "q_init", float("nan")),
+    (ModelBasedConfig, "gamma", 1.0),
+    (ModelBasedConfig, "exploration", "greedy"),
+    (ModelBasedConfig, "smoothing", -1.0),
+    (ModelBasedConfig, "known_threshold", 0),
+    (PlanningConfig, "learning_rate", 2.0),
+    (PlanningConfig, "planning_steps", -1),
+    (SweepingConfig, "priority_threshold", 0.0),
+    (FiniteDifferenceConfig, "step_size", 0.0),
+    (FiniteDifferenceConfig, "episodes_per_estimate", 0),
+    (ReinforceConfig, "learning_rate", -0.01),
+    (ReinforceConfig, "baseline", "median"),
+    (SolverConfig, "gamma", 1.5),
+    (SolverConfig, "tol", 0.0),
+    (EpsilonGreedyBanditConfig, "epsilon", 1.5),
+    (ExploreThenCommitConfig, "explore_steps", -1),
+    (KLUCBConfig, "exploration", -1.0),
+    (ThompsonConfig, "prior_failures", 0.0),
+]
+
+
+@pytest.mark.parametrize(("config_type", "name", "value"), BAD_CONFIGS)
+def test_config_ranges_are_checked_naming_field_and_value(config_type, name, value):
+    with pytest.raises(ValueError, match=name) as caught:
+        config_type(**{name: value})
+    assert repr(value) in str(caught.value)
+
+
+def test_defaults_pass_their_own_range_checks():
+    for name, row in LEARNERS.items():
+        assert row.config_type() == row.config_type(), name  # builds, and compares by value
+    assert TabularConfig(learning_rate="visit_count:0.8").learning_rate == "visit_count:0.8"
+    assert SolverConfig(gamma=None).gamma is None
+
+
+def test_non_utf8_file_is_refused_naming_it(tmp_path):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes(MINIMAL.encode() + b"# caf\xe9\n")
+    with pytest.raises(ExperimentError, match=r"latin1.toml: is not UTF-8 text \(byte 0xe9"):
+        load_experiment(path)
 
 
 def test_no_grid_invalid_toml_and_duplicate_grid_names():

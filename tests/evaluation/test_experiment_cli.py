@@ -50,14 +50,22 @@ def test_experiment_then_resume_then_report(tmp_path):
     assert (tmp_path / "html" / "report.html").exists()
     assert (tmp_path / "html" / "csv" / "metrics.csv").exists()
     assert len(list((tmp_path / "html" / "csv" / "monitor").glob("*.monitor.csv"))) == 4
+    errors = runner.invoke(report, [str(out), "--errors"])
+    assert errors.exit_code == 0 and errors.output == f"0 failed runs in {out}\n"
+    mixed = runner.invoke(report, [str(out), "--errors", "--csv"])
+    assert mixed.exit_code != 0 and mixed.output.startswith("Error: --errors writes nothing")
 
 
-def test_builtin_suite_dry_run_and_learner_list():
+def test_builtin_suite_dry_run_and_learner_list(tmp_path):
     runner = CliRunner()
-    listed = runner.invoke(experiment, ["--dry-run"])
+    listed = runner.invoke(experiment, ["--dry-run", "--out", str(tmp_path / "out")])
     assert listed.exit_code == 0, listed.output
-    assert "hallway/hallway/q-learning/0" in listed.output
-    assert "runs in 4 grids" in listed.output
+    lines = listed.output.splitlines()
+    assert "exact/hallway/value-iteration: 1 seed" in lines  # one line per cell, not per run
+    assert "hallway/hallway/q-learning: 10 seeds" in lines
+    assert lines[-1] == "84 runs in 4 grids"  # 4 x 1 + 1 x 10 + 3 x 10 + 4 x 10
+    assert len(lines) == 4 + 1 + 3 + 4 + 1
+    assert not (tmp_path / "out").exists()
     learners = runner.invoke(experiment, ["--list-learners"])
     assert "dyna-q" in learners.output and "thompson" in learners.output
 
@@ -69,6 +77,12 @@ def test_errors_are_reported_cleanly(tmp_path):
     result = runner.invoke(experiment, [str(path), "--dry-run"])
     assert result.exit_code != 0
     assert f"{path}: grid[1].learner[0].name" in result.output and "'kl-ucbb'" in result.output
-    assert runner.invoke(experiment, ["--address", "x:1", "--dry-run"]).exit_code != 0
+    assert result.output.count("\n") == 1 and result.output.startswith("Error: ")
+    address = runner.invoke(experiment, ["--address", "x:1", "--dry-run"])
+    assert address.exit_code != 0
+    assert address.output == "Error: --address needs --backend ray\n"
+    gone = runner.invoke(experiment, [str(tmp_path / "missing.toml"), "--dry-run"])
+    assert gone.exit_code != 0 and gone.output.count("\n") == 1
+    assert "missing.toml: cannot read the experiment file" in gone.output
     missing = runner.invoke(report, [str(tmp_path)])
     assert missing.exit_code != 0 and "no results store" in missing.output
