@@ -159,6 +159,7 @@ def experiment(
             address=address,
             progress=progress,
             source_text=text,
+            check=False,  # checked above, with the folder and the size the user confirmed
         )
     except ValueError as error:  # ExperimentError, a store that is locked or not rlcore's
         raise click.ClickException(" ".join(str(error).split())) from None

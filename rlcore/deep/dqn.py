@@ -37,9 +37,9 @@ from rlcore.deep.networks import QNetwork, SharedQNetwork, build_q_network
 from rlcore.deep.replay import DEFAULT_MEMORY_LIMIT, ReplayBuffer
 from rlcore.envs import check_discrete_action
 from rlcore.seeding import make_rng, spawn_seeds
-from rlcore.validation import check_env
 from rlcore.tabular.schedules import Linear
 from rlcore.tabular.stopping import check_budget
+from rlcore.validation import check_env
 
 __all__ = ["DQN"]
 

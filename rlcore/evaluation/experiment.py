@@ -3,15 +3,19 @@
 An experiment file (:mod:`rlcore.evaluation.experiment_file`) becomes an
 :class:`Experiment` of :class:`GridSpec` s; :func:`expand_runs` turns it into
 :class:`RunSpec` s, one per grid cell and seed, each JSON-able for the store and workers.
+:func:`run_identity` is a run's whole resolved configuration, what the store compares when
+an experiment is resumed.
 """
 
 from __future__ import annotations
 
 import itertools
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from rlcore import __version__
 from rlcore.evaluation.registry import config_dict, learner_spec
 from rlcore.seeding import spawn_seeds
 
@@ -26,6 +30,9 @@ __all__ = [
     "Measure",
     "RunSpec",
     "expand_runs",
+    "identity_changes",
+    "identity_json",
+    "run_identity",
 ]
 
 BANDIT_KINDS = ("bernoulli", "gaussian")
@@ -202,3 +209,86 @@ def expand_runs(experiment: Experiment) -> list[RunSpec]:
             "give the learners or envs distinct labels"
         )
     return runs
+
+
+def run_identity(run: RunSpec, root_seed: int) -> dict[str, Any]:
+    """A run's whole resolved configuration: two runs with equal identities are the same run.
+
+    The learner and every hyperparameter after defaults, the environment (Gymnasium id or
+    bandit family, and kwargs), the budget, the measurements, the root seed, the seed index
+    and seed, and the rlcore version. Keys and labels only name a run; they are left out.
+    """
+    env = config_dict(run.env)
+    del env["label"]
+    return {
+        "learner": run.learner,
+        "config": config_dict(run.config),
+        "env": env,
+        "budget": None if run.budget is None else config_dict(run.budget),
+        "measure": config_dict(run.measure),
+        "root_seed": root_seed,
+        "seed_index": run.seed_index,
+        "seed": run.seed,
+        "rlcore": __version__,
+    }
+
+
+def identity_json(identity: Mapping[str, Any]) -> str:
+    """The canonical JSON of an identity (sorted keys, no spaces): equal identities, equal text."""
+    return json.dumps(identity, sort_keys=True, separators=(",", ":"), ensure_ascii=True)
+
+
+def identity_changes(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
+    """What differs between two identities, e.g. ``["epsilon 0.2 -> 0.9", "root seed 0 -> 1"]``.
+
+    >>> identity_changes({"config": {"epsilon": 0.2}, "budget": {"unit": "steps", "amount": 300}},
+    ...                  {"config": {"epsilon": 0.9}, "budget": {"unit": "steps", "amount": 400}})
+    ['epsilon 0.2 -> 0.9', 'budget steps 300 -> 400']
+    """
+    before, after = _flat_identity(old), _flat_identity(new)
+    changes = []
+    for name in [*after, *(name for name in before if name not in after)]:
+        was, now = before.get(name), after.get(name)
+        if json.dumps(was) == json.dumps(now):  # 1, 1.0 and true differ
+            continue
+        if name == "seed" and _seeds_moved(before, after):
+            continue  # spawned from the root seed and the seed index: no news
+        if name == "budget" and was and now and was[0] == now[0]:
+            changes.append(f"budget {was[0]} {was[1]} -> {now[1]}")
+        else:
+            changes.append(f"{name} {_show(name, was)} -> {_show(name, now)}")
+    return changes
+
+
+def _flat_identity(identity: Mapping[str, Any]) -> dict[str, Any]:
+    flat: dict[str, Any] = {}
+    for section, prefix in (("config", ""), ("env", "env "), ("measure", "measure ")):
+        for name, value in (identity.get(section) or {}).items():
+            if name == "kwargs" and isinstance(value, dict):
+                flat.update({f"{prefix}{key}": item for key, item in value.items()})
+            else:
+                flat[prefix + name] = value
+    if "learner" in identity:
+        flat["learner"] = identity["learner"]
+    if identity.get("budget"):
+        flat["budget"] = (identity["budget"]["unit"], identity["budget"]["amount"])
+    for name in ("root_seed", "seed_index", "seed", "rlcore"):
+        if name in identity:
+            flat[name.replace("_", " ")] = identity[name]
+    return flat
+
+
+def _seeds_moved(before: Mapping[str, Any], after: Mapping[str, Any]) -> bool:
+    """Whether the root seed or the seed index differ (the seed then differs too)."""
+    return any(
+        json.dumps(before.get(name)) != json.dumps(after.get(name))
+        for name in ("root seed", "seed index")
+    )
+
+
+def _show(name: str, value: Any) -> str:
+    if value is None:
+        return "none"
+    if name == "budget":
+        return f"{value[0]} {value[1]}"
+    return json.dumps(value)

@@ -4,46 +4,91 @@ Backends (:data:`BACKENDS`):
 
 - ``"serial"``: one run after another in this process;
 - ``"process"`` (the default): a pool of spawned worker processes, one per core; each
-  worker opens its own SQLite connection;
+  worker opens its own SQLite connection and ends within :data:`PARENT_POLL_SECONDS` of
+  its runner, however the runner ends (SIGKILL included);
 - ``"ray"``: Ray tasks, on a local cluster started by ``ray.init()`` or on the cluster at
   ``address``.
 
+One runner per folder: :func:`run_experiment` holds :func:`runner_lock`, an OS lock beside
+the store, from start to end; a second runner is refused with
+:class:`~rlcore.evaluation.store.StoreLockedError` naming the holder.
+
 Each run's seed is spawned from the root seed (:func:`~rlcore.evaluation.experiment.expand_runs`),
 so every backend gives the same per-seed results. Re-running an experiment in the same
-folder resumes it: finished runs are skipped, failed ones are retried, and a run found
-``running`` (its worker was killed) is marked failed and redone. Ctrl-C stops the runner
-and keeps every finished run.
+folder resumes it, if the folder holds that same experiment: every run's identity (its
+whole resolved configuration, :func:`~rlcore.evaluation.experiment.run_identity`) is
+compared with the stored one before anything runs, and a folder holding another experiment
+or other runs of this one is refused (:class:`~rlcore.evaluation.store.StoreMismatchError`,
+naming the first run that differs and what changed). Finished runs are skipped; every
+other run (failed, pending, or left ``running`` by a killed runner or worker) is redone
+from scratch in a new attempt, whose number fences out any older attempt still at work.
+Ctrl-C stops the runner and keeps every finished run.
 """
 
 from __future__ import annotations
 
+import json
+import multiprocessing
 import os
+import socket
+import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from dataclasses import dataclass
-from multiprocessing import get_context
+from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
+from filelock import FileLock, Timeout
 from tqdm import tqdm
 
-from rlcore.evaluation.experiment import Experiment, expand_runs
+from rlcore.evaluation.experiment import (
+    Experiment,
+    expand_runs,
+    identity_changes,
+    identity_json,
+    run_identity,
+)
+from rlcore.evaluation.preflight import MAX_RUNS, check_experiment
 from rlcore.evaluation.runs import execute_run
-from rlcore.evaluation.store import STORE_NAME, ResultsStore
+from rlcore.evaluation.store import (
+    STORE_NAME,
+    ResultsStore,
+    StoreLockedError,
+    StoreMismatchError,
+    identity_hash,
+)
 
-__all__ = ["BACKENDS", "ExperimentResult", "run_experiment"]
+__all__ = ["BACKENDS", "PARENT_POLL_SECONDS", "ExperimentResult", "run_experiment", "runner_lock"]
 
 BACKENDS = ("serial", "process", "ray")
+LOCK_NAME = STORE_NAME + ".lock"
+"""The runner's lock file, beside the store (it stays empty: some locks truncate it)."""
+HOLDER_NAME = STORE_NAME + ".holder"
+"""Who holds the lock: pid, host and since when, as JSON; removed when the runner ends."""
+PARENT_POLL_SECONDS = 0.25
+"""How often a process-backend worker checks that its runner is still alive."""
 
-Task = tuple[str, int, str]
-"""(store path, run id, run JSON): what a worker receives."""
+
+class Task(NamedTuple):
+    """What a worker receives."""
+
+    store: str
+    """The store's path."""
+    run: int
+    """The run's id."""
+    spec: str
+    """The run's JSON (:meth:`~rlcore.evaluation.experiment.RunSpec.to_json`)."""
+    attempt: int
+    """The attempt this task is (:meth:`~rlcore.evaluation.store.ResultsStore.reset_run`)."""
 
 
 @dataclass(frozen=True)
 class ExperimentResult:
-    """What one invocation of the runner did."""
+    """What one invocation of the runner did (a refused one raises instead, running nothing)."""
 
     folder: Path
     """The experiment's folder."""
@@ -54,9 +99,10 @@ class ExperimentResult:
     skipped: int
     """Runs already finished before this invocation."""
     finished: int
-    """Runs finished by this invocation."""
+    """Runs finished by this invocation: each committed its rows and status together."""
     failed: int
-    """Runs that failed in this invocation (retried on the next)."""
+    """Runs that failed in this invocation: their error is recorded, their rows dropped, and
+    the next invocation redoes them from scratch."""
     interrupted: bool
     """Whether Ctrl-C (or a dead worker pool) stopped it before every run was done."""
     seconds: float
@@ -68,26 +114,103 @@ class ExperimentResult:
         return self.skipped + self.finished == self.total
 
 
+# -- one runner per folder --------------------------------------------------------------
+@contextmanager
+def runner_lock(folder: str | Path) -> Iterator[None]:
+    """Hold the folder's runner lock (an OS file lock) for the body of the ``with``.
+
+    Released on exit, exception or Ctrl-C; the OS releases it when the process is killed.
+    Raises :class:`~rlcore.evaluation.store.StoreLockedError`, naming the folder and the
+    holder (pid, host, since when), when another process holds it.
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    lock = FileLock(str(folder / LOCK_NAME), timeout=0)
+    try:
+        lock.acquire()
+    except Timeout:
+        raise StoreLockedError(
+            f"{folder} is in use by another runner ({_holder(folder / HOLDER_NAME)}); "
+            "wait for it to end or use another --out folder"
+        ) from None
+    holder = folder / HOLDER_NAME
+    try:
+        since = datetime.now().astimezone().isoformat(timespec="seconds")
+        staging = holder.with_name(f"{HOLDER_NAME}.{os.getpid()}.tmp")
+        staging.write_text(
+            json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "since": since}),
+            encoding="utf-8",
+        )
+        os.replace(staging, holder)  # a reader sees no holder or a whole one
+        yield
+    finally:
+        holder.unlink(missing_ok=True)
+        lock.release()
+
+
+def _holder(path: Path) -> str:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        return f"pid {data['pid']} on host {data['host']}, since {data['since']}"
+    except (OSError, ValueError, KeyError, TypeError):
+        return "holder unknown"
+
+
+# -- the runs still to do ---------------------------------------------------------------
 def _prepare(
     experiment: Experiment, folder: Path, source_text: str
 ) -> tuple[ResultsStore, int, list[Task], int]:
-    """Open the store, register the runs, and return the tasks still to do."""
+    """Open the store, refuse another experiment, register the runs, open new attempts."""
     store = ResultsStore(folder / STORE_NAME)
-    experiment_id = store.add_experiment(experiment.name, source_text)
-    specs = expand_runs(experiment)
-    rows = [(s.key, s.learner, s.env.label, s.seed, s.to_json()) for s in specs]
-    ids = store.add_runs(experiment_id, rows)
-    store.mark_interrupted(experiment_id, "the worker stopped mid-run (killed); redone on resume")
-    statuses = store.statuses(experiment_id)
-    tasks, skipped = [], 0
-    for spec in specs:
-        if statuses[spec.key] == "finished":
-            skipped += 1
-            continue
-        if statuses[spec.key] == "failed":
-            store.reset_run(ids[spec.key])
-        tasks.append((str(store.path), ids[spec.key], spec.to_json()))
-    return store, experiment_id, tasks, skipped
+    try:
+        specs = expand_runs(experiment)
+        identities = {s.key: identity_json(run_identity(s, experiment.seed)) for s in specs}
+        _refuse_other_experiments(store, folder, experiment.name, identities)
+        experiment_id = store.add_experiment(experiment.name, source_text)
+        rows = [(s.key, s.learner, s.env.label, s.seed, s.to_json()) for s in specs]
+        ids = store.add_runs(experiment_id, rows, identities)
+        statuses = store.statuses(experiment_id)
+        todo = [s for s in specs if statuses[s.key] != "finished"]
+        attempts = store.reset_runs(ids[s.key] for s in todo)  # fences out older attempts
+        tasks = [Task(str(store.path), ids[s.key], s.to_json(), attempts[ids[s.key]]) for s in todo]
+    except BaseException:
+        store.close()
+        raise
+    return store, experiment_id, tasks, len(specs) - len(tasks)
+
+
+def _refuse_other_experiments(
+    store: ResultsStore, folder: Path, name: str, identities: Mapping[str, str]
+) -> None:
+    """StoreMismatchError unless the store is empty or holds exactly these runs of ``name``."""
+    experiments = {n: i for i, n in store.experiments()}
+    other = next((n for n in experiments if n != name), None)
+    if other is not None:
+        raise StoreMismatchError(
+            f"{folder} holds experiment {other!r}, not {name!r}; use a new --out folder"
+        )
+    stored = store.identities(experiments[name]) if name in experiments else {}
+    difference = _first_difference(stored, identities) if stored else None
+    if difference is not None:
+        raise StoreMismatchError(
+            f"{folder} holds other runs of experiment {name!r}: {difference}; only an "
+            "unchanged experiment resumes, so use a new --out folder"
+        )
+
+
+def _first_difference(
+    stored: Mapping[str, tuple[str | None, str | None]], identities: Mapping[str, str]
+) -> str | None:
+    for key, text in identities.items():
+        if key not in stored:
+            return f"run {key!r} is new"
+        digest, old = stored[key]
+        if digest != identity_hash(text):
+            changes = identity_changes(json.loads(old), json.loads(text)) if old else []
+            what = ", ".join(changes) or ("its identity" if old else "no identity recorded")
+            return f"run {key!r} changed ({what})"
+    missing = next((key for key in stored if key not in identities), None)
+    return None if missing is None else f"run {missing!r} is no longer in the experiment"
 
 
 def run_experiment(
@@ -99,32 +222,45 @@ def run_experiment(
     address: str | None = None,
     progress: bool = True,
     source_text: str = "",
+    check: bool = True,
+    max_runs: int | None = MAX_RUNS,
 ) -> ExperimentResult:
-    """Run (or resume) ``experiment`` with its store in ``folder``; return what happened."""
+    """Run (or resume) ``experiment`` with its store in ``folder``; return what happened.
+
+    Raises, before anything is written: ExperimentError when the experiment does not pass
+    :func:`~rlcore.evaluation.preflight.check_experiment` (``check=False`` skips it, for a
+    caller that has just run it; ``max_runs=None`` accepts any size), StoreLockedError when
+    another runner holds the folder, StoreMismatchError when it holds another experiment or
+    other runs of this one, and StoreError when its store is damaged or not an rlcore store.
+    """
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}; got {backend!r}")
+    if check:
+        check_experiment(experiment, backend=backend, folder=folder, max_runs=max_runs)
     folder = Path(folder)
     started = time.perf_counter()
-    store, experiment_id, tasks, skipped = _prepare(experiment, folder, source_text)
-    total = skipped + len(tasks)
-    counts = {"finished": 0, "failed": 0}
-    interrupted = False
-    bar = tqdm(total=total, initial=skipped, unit="run", disable=not progress, desc=experiment.name)
-    try:
-        for status in _dispatch(backend, tasks, workers, address, progress):
-            counts[status] = counts.get(status, 0) + 1
-            bar.update(1)
-    except (KeyboardInterrupt, BrokenProcessPool) as error:
-        interrupted = True
-        reason = "interrupted (Ctrl-C)" if isinstance(error, KeyboardInterrupt) else "worker died"
-        store.mark_interrupted(experiment_id, f"{reason}; redone on resume")
-    finally:
-        bar.close()
-        store.close()
+    with runner_lock(folder):
+        store, experiment_id, tasks, skipped = _prepare(experiment, folder, source_text)
+        counts = {"finished": 0, "failed": 0}
+        interrupted = False
+        bar = tqdm(total=len(tasks) + skipped, initial=skipped, unit="run",
+                   disable=not progress, desc=experiment.name)
+        try:
+            for status in _dispatch(backend, tasks, workers, address, progress):
+                counts[status] = counts.get(status, 0) + 1
+                bar.update(1)
+        except (KeyboardInterrupt, BrokenProcessPool) as error:
+            interrupted = True
+            ctrl_c = isinstance(error, KeyboardInterrupt)
+            reason = "interrupted (Ctrl-C)" if ctrl_c else "worker died"
+            store.mark_interrupted(experiment_id, f"{reason}; redone on resume")
+        finally:
+            bar.close()
+            store.close()
     return ExperimentResult(
         folder,
         folder / STORE_NAME,
-        total,
+        len(tasks) + skipped,
         skipped,
         counts["finished"],
         counts["failed"],
@@ -133,6 +269,7 @@ def run_experiment(
     )
 
 
+# -- backends ---------------------------------------------------------------------------
 def _dispatch(
     backend: str,
     tasks: Sequence[Task],
@@ -143,18 +280,50 @@ def _dispatch(
     if not tasks:
         return iter(())
     if backend == "serial":  # one run at a time: a bar within each run too
-        return (execute_run(*task, progress=progress) for task in tasks)
+        return (
+            execute_run(t.store, t.run, t.spec, progress=progress, attempt=t.attempt)
+            for t in tasks
+        )
     if backend == "process":
         return _run_processes(tasks, workers or os.cpu_count() or 1)
     return _run_ray(tasks, address, workers)
 
 
+def _execute_task(task: Task) -> str:
+    """:func:`~rlcore.evaluation.runs.execute_run` of one task (what pools and Ray call)."""
+    return execute_run(task.store, task.run, task.spec, attempt=task.attempt)
+
+
+def _watch_parent() -> None:
+    """Worker initializer: end this worker (``os._exit``) soon after its runner is gone.
+
+    A daemon thread polls, every :data:`PARENT_POLL_SECONDS`, the sentinel multiprocessing
+    gives a spawned child (a pipe whose other end dies with the parent, SIGKILL included),
+    or, for a process without one, whether its parent pid changed.
+    """
+    parent = multiprocessing.parent_process()
+    parent_pid = os.getppid()
+
+    def watch() -> None:
+        while parent.is_alive() if parent is not None else os.getppid() == parent_pid:
+            time.sleep(PARENT_POLL_SECONDS)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="rlcore-watch-runner", daemon=True).start()
+
+
 def _run_processes(tasks: Sequence[Task], workers: int) -> Iterator[str]:
     """Spawned workers (safe on every platform); yield each run's status as it ends."""
-    pool = ProcessPoolExecutor(min(workers, len(tasks)), mp_context=get_context("spawn"))
+    pool = ProcessPoolExecutor(
+        min(workers, len(tasks)),
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_watch_parent,
+    )
     futures: set[Future[str]] = set()
     try:
-        futures = {pool.submit(execute_run, *task) for task in tasks}
+        futures = {
+            pool.submit(_execute_task, task) for task in tasks
+        }
         yield from _as_completed(futures, Future.result)
     finally:
         for future in futures:
@@ -170,7 +339,10 @@ def _as_completed(pending: set[Any], result: Callable[[Any], str]) -> Iterator[s
 
 
 def _run_ray(tasks: Sequence[Task], address: str | None, workers: int | None) -> Iterator[str]:
-    """Ray tasks; ``address`` joins a running cluster, else a local one is started."""
+    """Ray tasks; ``address`` joins a running cluster, else a local one is started.
+
+    A task that outlives its driver cannot write: a later runner's attempt fences it out.
+    """
     try:
         import ray
     except ImportError:  # pragma: no cover - depends on the extra
@@ -183,8 +355,8 @@ def _run_ray(tasks: Sequence[Task], address: str | None, workers: int | None) ->
         elif workers is not None:
             options["num_cpus"] = workers
         ray.init(**options)
-    remote = ray.remote(num_cpus=1, max_retries=0)(execute_run)
-    pending = [remote.remote(*task) for task in tasks]
+    remote = ray.remote(num_cpus=1, max_retries=0)(_execute_task)
+    pending = [remote.remote(task) for task in tasks]
     try:
         while pending:
             done, pending = ray.wait(pending, num_returns=1)

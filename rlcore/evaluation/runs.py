@@ -2,8 +2,9 @@
 
 :func:`execute_run` is the unit every backend calls (in the same process, in a spawned
 worker, or on a Ray worker): it opens its own connection to the results store, rebuilds the
-run from its JSON, runs it, and records what it measured. Everything depends on the run's
-seed only, so a run gives the same metrics wherever it executes.
+run from its JSON, runs it, and records what it measured, all of it in the run's final
+transaction, fenced by its attempt number. Everything depends on the run's seed only, so a
+run gives the same metrics wherever it executes.
 
 Learners are consumed through the protocols only (``learn``, ``predict``,
 ``episode_returns``, ``episode_lengths``): a run learns in chunks of ``measure.eval_every``
@@ -15,20 +16,17 @@ model is known; greedy Monte Carlo returns always.
 from __future__ import annotations
 
 import time
-from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
-import rlcore.envs  # noqa: F401  (registers the rlcore/ ids)
-from rlcore.envs import action_arrows, grid_shape
+from rlcore.envs import action_arrows, grid_shape, make_registered
 from rlcore.evaluation.diagnostics import GAP, POLICY_VALUE, VALUE_ERROR, ExactDiagnostics, model_of
 from rlcore.evaluation.experiment import EnvSpec, RunSpec
 from rlcore.evaluation.monte_carlo import evaluate
 from rlcore.evaluation.registry import learner_spec
-from rlcore.evaluation.store import MetricWriter, ResultsStore
+from rlcore.evaluation.store import MetricWriter, ResultsStore, StaleAttemptError
 from rlcore.mdp import TabularMDP
 from rlcore.seeding import spawn_seeds
 
@@ -51,13 +49,17 @@ REGRET = "bandit/regret"
 
 
 def make_environment(spec: EnvSpec, *, seed: int = 0) -> Any:
-    """The environment of ``spec``: ``gymnasium.make`` of its id, or the bandit problem."""
+    """The environment of ``spec``: its registered id made with its kwargs, or the bandit.
+
+    Ids are made through :func:`rlcore.envs.make_registered` (Gymnasium's registry only,
+    kwargs checked), as the experiment's preflight made them.
+    """
     if spec.bandit is not None:
         from rlcore.envs import bandits
 
         family = bandits.BernoulliBandit if spec.bandit == "bernoulli" else bandits.GaussianBandit
         return family(**spec.kwargs, seed=seed)
-    return gym.make(str(spec.id), **spec.kwargs)
+    return make_registered(str(spec.id), spec.kwargs)
 
 
 def known_model(env: Any) -> TabularMDP | None:
@@ -68,17 +70,28 @@ def known_model(env: Any) -> TabularMDP | None:
         return None
 
 
-def execute_run(store_path: str, run_id: int, spec_json: str, progress: bool = False) -> str:
+def execute_run(
+    store_path: str,
+    run_id: int,
+    spec_json: str,
+    progress: bool = False,
+    *,
+    attempt: int | None = None,
+) -> str:
     """Run one run and record it in the store at ``store_path``; return its final status.
 
-    Exceptions mark the run failed (with the error) and are not re-raised, except
+    ``attempt`` is the run's current attempt (the runner's
+    :meth:`~rlcore.evaluation.store.ResultsStore.reset_run`; None opens one here). The run's
+    rows and its ``finished`` status commit together at the end; an attempt found stale
+    (the run was redone since) writes nothing and returns ``"stale"``. Exceptions mark the
+    run failed (with the error, its rows dropped) and are not re-raised, except
     KeyboardInterrupt and SystemExit, which mark it failed and propagate. ``progress``
     shows a bar over the run's budget (the serial backend; workers show none).
     """
     spec = RunSpec.from_json(spec_json)
-    store = ResultsStore(store_path)
+    store = ResultsStore(store_path, verify=False)  # the runner verified it
     try:
-        with store.writer(run_id) as writer:
+        with store.writer(run_id, attempt=attempt) as writer:
             kind = learner_spec(spec.learner).kind
             if kind == "solver":
                 result = _solve(spec, writer)
@@ -88,6 +101,8 @@ def execute_run(store_path: str, run_id: int, spec_json: str, progress: bool = F
                 result = _learn(spec, writer, progress)
             writer.finish(result)
         return "finished"
+    except StaleAttemptError:
+        return "stale"
     except Exception:
         return "failed"
     finally:
@@ -260,9 +275,3 @@ def _play_bandit(spec: RunSpec, writer: MetricWriter) -> dict[str, Any]:
         summary["lai_robbins"] = lai_robbins_bound(spec.env.kwargs["means"], horizon)
     return summary
 
-
-def store_path_of(folder: str | Path) -> str:
-    """The results store inside an experiment folder."""
-    from rlcore.evaluation.store import STORE_NAME
-
-    return str(Path(folder) / STORE_NAME)

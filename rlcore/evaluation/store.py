@@ -1,17 +1,32 @@
-"""The results store: one SQLite file per experiment, in WAL mode, safe for parallel workers.
+"""The results store: one SQLite file per experiment folder, a faithful record of its runs.
 
 Tables:
 
+- ``rlcore_store(format, version)``: the marker that makes the file an rlcore store;
 - ``experiments(id, name, spec, created)``: the experiment's source text;
-- ``runs(id, experiment, key, learner, env, seed, config, status, started, ended,
-  wall_time, versions, error, result)``: one row per run; ``status`` is ``pending``,
-  ``running``, ``finished`` or ``failed``; ``config`` is the run's JSON
-  (:meth:`RunSpec.to_json`); ``result`` a small JSON of final arrays (values, policy);
-- ``metrics(run, step, episode, name, value)``: everything logged while learning.
+- ``runs(id, experiment, key, identity, identity_json, learner, env, seed, config, status,
+  started, ended, wall_time, versions, error, result, attempts, worker)``: one row per run;
+  ``status`` is ``pending``, ``running``, ``finished`` or ``failed``; ``identity_json`` is the
+  run's whole resolved configuration as canonical JSON and ``identity`` its SHA-256;
+  ``config`` is the run's JSON (:meth:`RunSpec.to_json`); ``result`` a small JSON of final
+  arrays (values, policy); ``attempts`` numbers the run's attempts (the fencing token);
+- ``metrics(run, step, episode, name, value)``: what finished runs logged;
+- ``staged_metrics(run, attempt, ...)``: rows of attempts still running, written in batches.
 
-Workers write metrics through :class:`MetricWriter`, one transaction per batch, so a killed
-worker loses at most its current batch and never corrupts the file; the run turns
-``finished`` in the same transaction as its last batch.
+What the record guarantees:
+
+- **A run's rows and its status commit together.** :class:`MetricWriter` stages rows in
+  batches (memory stays flat); the final transaction deletes any rows of the run, moves the
+  staged rows into ``metrics`` and marks the run ``finished``. A failed run records its
+  error and its rows are dropped, so no run ever holds rows from two attempts.
+- **Stale attempts write nothing.** :meth:`ResultsStore.reset_run` opens a new attempt; a
+  worker starts, stages and finishes only while its attempt is the run's current one and
+  the run is ``running``, otherwise :class:`StaleAttemptError` and a rollback. A worker
+  orphaned by a killed runner cannot touch a run that was redone since.
+- **One runner per folder**: the runner holds an OS lock on the folder
+  (:func:`rlcore.evaluation.runner.runner_lock`); :class:`StoreLockedError` for a second.
+- **A corrupt or foreign file is refused**: every SQLite error becomes :class:`StoreError`,
+  one line naming the file.
 
 >>> import tempfile, pathlib
 >>> store = ResultsStore(pathlib.Path(tempfile.mkdtemp()) / "results.sqlite")
@@ -29,38 +44,49 @@ worker loses at most its current batch and never corrupts the file; the run turn
 
 from __future__ import annotations
 
-import csv
+import functools
+import hashlib
 import json
 import os
 import sqlite3
 import sys
 import time
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, TypeVar, cast
+
+from rlcore.evaluation.export import export_csv, export_tensorboard
 
 __all__ = [
     "STORE_NAME",
     "MetricWriter",
     "ResultsStore",
+    "StaleAttemptError",
+    "StoreError",
+    "StoreLockedError",
+    "StoreMismatchError",
     "connect",
     "export_tensorboard",
+    "identity_hash",
     "package_versions",
     "transaction",
 ]
 
 STORE_NAME = "results.sqlite"
+FORMAT, FORMAT_VERSION = "rlcore-results", 1
 
 _SCHEMA = """
+CREATE TABLE IF NOT EXISTS rlcore_store (format TEXT NOT NULL, version INTEGER NOT NULL);
 CREATE TABLE IF NOT EXISTS experiments (
     id INTEGER PRIMARY KEY, name TEXT NOT NULL UNIQUE, spec TEXT NOT NULL, created REAL NOT NULL
 );
 CREATE TABLE IF NOT EXISTS runs (
     id INTEGER PRIMARY KEY, experiment INTEGER NOT NULL REFERENCES experiments(id),
-    key TEXT NOT NULL, learner TEXT NOT NULL, env TEXT NOT NULL, seed INTEGER NOT NULL,
+    key TEXT NOT NULL, identity TEXT, identity_json TEXT,
+    learner TEXT NOT NULL, env TEXT NOT NULL, seed INTEGER NOT NULL,
     config TEXT NOT NULL, status TEXT NOT NULL DEFAULT 'pending', started REAL, ended REAL,
     wall_time REAL, versions TEXT, error TEXT, result TEXT,
     attempts INTEGER NOT NULL DEFAULT 0, worker INTEGER,
@@ -71,7 +97,47 @@ CREATE TABLE IF NOT EXISTS metrics (
     name TEXT NOT NULL, value REAL NOT NULL
 );
 CREATE INDEX IF NOT EXISTS metrics_by_run ON metrics (run, name);
+CREATE TABLE IF NOT EXISTS staged_metrics (
+    run INTEGER NOT NULL REFERENCES runs(id), attempt INTEGER NOT NULL, step INTEGER,
+    episode INTEGER, name TEXT NOT NULL, value REAL NOT NULL
+);
+CREATE INDEX IF NOT EXISTS staged_by_run ON staged_metrics (run, attempt);
 """
+
+Row = tuple[int, int | None, int | None, str, float]
+"""(run, step, episode, name, value): one metric row."""
+
+
+class StoreError(ValueError):
+    """A results store that cannot be used: the message is one line naming the file."""
+
+
+class StoreLockedError(StoreError):
+    """Another runner holds the folder; the message names the folder and the holder."""
+
+
+class StoreMismatchError(StoreError):
+    """The folder holds another experiment, or other runs of this one; nothing was run."""
+
+
+class StaleAttemptError(StoreError):
+    """An attempt that is no longer the run's current one tried to write; nothing was written."""
+
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _names_the_file(method: _F) -> _F:
+    """Turn any sqlite3.DatabaseError of ``method`` into a StoreError naming the file."""
+
+    @functools.wraps(method)
+    def wrapper(self: Any, *args: Any, **kwargs: Any) -> Any:
+        try:
+            return method(self, *args, **kwargs)
+        except sqlite3.DatabaseError as error:
+            raise StoreError(f"{self.path}: {error}") from error
+
+    return cast(_F, wrapper)
 
 
 def package_versions() -> dict[str, str | None]:
@@ -89,6 +155,11 @@ def package_versions() -> dict[str, str | None]:
     return versions
 
 
+def identity_hash(identity_json: str) -> str:
+    """The SHA-256 (hex) of a run's canonical identity JSON."""
+    return hashlib.sha256(identity_json.encode("utf-8")).hexdigest()
+
+
 @contextmanager
 def transaction(connection: sqlite3.Connection) -> Iterator[None]:
     """One explicit write transaction (BEGIN IMMEDIATE ... COMMIT, ROLLBACK on error)."""
@@ -96,28 +167,89 @@ def transaction(connection: sqlite3.Connection) -> Iterator[None]:
     try:
         yield
     except BaseException:
-        connection.execute("ROLLBACK")
+        if connection.in_transaction:  # some errors roll back by themselves
+            connection.execute("ROLLBACK")
         raise
     connection.execute("COMMIT")
+
+
+def _set_pragmas(connection: sqlite3.Connection) -> None:
+    connection.execute("PRAGMA journal_mode=WAL")
+    connection.execute("PRAGMA synchronous=NORMAL")
+    connection.execute("PRAGMA busy_timeout=60000")
 
 
 def connect(path: str | Path) -> sqlite3.Connection:
     """Open the store with WAL journaling and a generous busy timeout."""
     connection = sqlite3.connect(str(path), timeout=60.0, isolation_level=None)
-    connection.execute("PRAGMA journal_mode=WAL")
-    connection.execute("PRAGMA synchronous=NORMAL")
-    connection.execute("PRAGMA busy_timeout=60000")
+    _set_pragmas(connection)
     return connection
 
 
-class ResultsStore:
-    """The experiment's SQLite file; each process opens its own (never share a connection)."""
+def _open_error(path: Path, error: sqlite3.DatabaseError) -> StoreError:
+    """What went wrong opening ``path``: not a database, a damaged one, or the file itself."""
+    text, name = str(error), getattr(error, "sqlite_errorname", "")  # the name: Python 3.11+
+    if name == "SQLITE_CORRUPT" or "malformed" in text:
+        return StoreError(f"{path} is not an rlcore results store (damaged: {text})")
+    if name == "SQLITE_NOTADB" or "not a database" in text:
+        return StoreError(f"{path} is not an rlcore results store ({text})")
+    return StoreError(f"{path}: cannot open the results store ({text})")  # busy, read-only...
 
-    def __init__(self, path: str | Path) -> None:
+
+class ResultsStore:
+    """The experiment's SQLite file; each process opens its own (never share a connection).
+
+    Opening checks that the file is an rlcore store (``verify`` also runs SQLite's
+    ``quick_check``, a linear scan); a new or empty file becomes one. Anything else raises
+    :class:`StoreError` naming the file.
+    """
+
+    def __init__(self, path: str | Path, *, verify: bool = True) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.connection = connect(self.path)
-        self.connection.executescript(_SCHEMA)
+        self.connection = sqlite3.connect(str(self.path), timeout=60.0, isolation_level=None)
+        try:
+            self._open(verify)
+        except BaseException:
+            self.connection.close()
+            raise
+
+    def _open(self, verify: bool) -> None:
+        try:
+            listed = self.connection.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
+            tables = {name for (name,) in listed.fetchall()}
+            if tables:
+                self._check_marker(tables)  # before anything changes a foreign file
+                if verify:
+                    problem = self.connection.execute("PRAGMA quick_check(1)").fetchone()[0]
+                    if problem != "ok":
+                        raise StoreError(
+                            f"{self.path} is not an rlcore results store (damaged: {problem})"
+                        )
+            _set_pragmas(self.connection)
+            if not tables:
+                self.connection.executescript(
+                    f"BEGIN IMMEDIATE; {_SCHEMA} INSERT INTO rlcore_store SELECT "
+                    f"'{FORMAT}', {FORMAT_VERSION} WHERE NOT EXISTS (SELECT 1 FROM rlcore_store);"
+                    " COMMIT;"
+                )
+        except sqlite3.DatabaseError as error:
+            raise _open_error(self.path, error) from error
+
+    def _check_marker(self, tables: set[str]) -> None:
+        if "rlcore_store" not in tables:
+            older = {"experiments", "runs", "metrics"} <= tables
+            why = "from an rlcore before store format 1" if older else "no rlcore_store table"
+            raise StoreError(f"{self.path} is not an rlcore results store ({why})")
+        row = self.connection.execute("SELECT format, version FROM rlcore_store").fetchone()
+        if row is None or row[0] != FORMAT:
+            found = f"format {row[0]!r}" if row else "an empty rlcore_store table"
+            raise StoreError(f"{self.path} is not an rlcore results store ({found})")
+        if not isinstance(row[1], int) or row[1] > FORMAT_VERSION:
+            raise StoreError(
+                f"{self.path} was written by a newer rlcore (store format {row[1]!r}; "
+                f"this rlcore reads format {FORMAT_VERSION})"
+            )
 
     def close(self) -> None:
         """Close the connection."""
@@ -130,6 +262,7 @@ class ResultsStore:
         self.close()
 
     # -- experiments and runs -------------------------------------------------------------
+    @_names_the_file
     def add_experiment(self, name: str, spec: str) -> int:
         """The id of experiment ``name``, created with ``spec`` if new."""
         self.connection.execute(
@@ -139,27 +272,50 @@ class ResultsStore:
         row = self.connection.execute("SELECT id FROM experiments WHERE name = ?", (name,))
         return int(row.fetchone()[0])
 
+    @_names_the_file
     def add_runs(
-        self, experiment: int, runs: Iterable[tuple[str, str, str, int, str]]
+        self,
+        experiment: int,
+        runs: Iterable[tuple[str, str, str, int, str]],
+        identities: Mapping[str, str] | None = None,
     ) -> dict[str, int]:
-        """Insert (key, learner, env, seed, config) rows not yet present; return key -> id."""
+        """Insert (key, learner, env, seed, config) rows not yet present; return key -> id.
+
+        ``identities`` maps keys to the runs' canonical identity JSON, stored with its hash.
+        """
+        identities = identities or {}
+        rows = []
+        for key, *rest in runs:
+            text = identities.get(key)
+            rows.append((experiment, key, text and identity_hash(text), text, *rest))
         with transaction(self.connection):
             self.connection.executemany(
-                "INSERT OR IGNORE INTO runs (experiment, key, learner, env, seed, config) "
-                "VALUES (?, ?, ?, ?, ?, ?)",
-                [(experiment, *run) for run in runs],
+                "INSERT OR IGNORE INTO runs (experiment, key, identity, identity_json, learner, "
+                "env, seed, config) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                rows,
             )
-        rows = self.connection.execute(
+        rows_by_key = self.connection.execute(
             "SELECT key, id FROM runs WHERE experiment = ?", (experiment,)
         )
-        return {key: int(run_id) for key, run_id in rows}
+        return {key: int(run_id) for key, run_id in rows_by_key}
 
+    @_names_the_file
+    def identities(self, experiment: int) -> dict[str, tuple[str | None, str | None]]:
+        """Key -> (identity hash, identity JSON) of every run of ``experiment``, in id order."""
+        rows = self.connection.execute(
+            "SELECT key, identity, identity_json FROM runs WHERE experiment = ? ORDER BY id",
+            (experiment,),
+        )
+        return {key: (digest, text) for key, digest, text in rows}
+
+    @_names_the_file
     def status(self, run: int) -> str:
         """The status of run ``run``."""
         return str(
             self.connection.execute("SELECT status FROM runs WHERE id = ?", (run,)).fetchone()[0]
         )
 
+    @_names_the_file
     def statuses(self, experiment: int) -> dict[str, str]:
         """Key -> status for every run of ``experiment``."""
         rows = self.connection.execute(
@@ -167,179 +323,257 @@ class ResultsStore:
         )
         return {key: status for key, status in rows}
 
+    @_names_the_file
     def mark_interrupted(self, experiment: int, message: str) -> int:
-        """Mark the runs left ``running`` (their worker died) as failed; return how many."""
+        """Mark the runs left ``running`` failed, dropping their staged rows; return how many."""
         with transaction(self.connection):
+            self.connection.execute(
+                "DELETE FROM staged_metrics WHERE run IN "
+                "(SELECT id FROM runs WHERE experiment = ? AND status = 'running')",
+                (experiment,),
+            )
             cursor = self.connection.execute(
-                "UPDATE runs SET status = 'failed', error = ? "
+                "UPDATE runs SET status = 'failed', ended = ?, error = ? "
                 "WHERE experiment = ? AND status = 'running'",
-                (message, experiment),
+                (time.time(), message, experiment),
             )
         return cursor.rowcount
 
-    def reset_run(self, run: int) -> None:
-        """Forget a failed run's metrics, so that re-running it starts clean."""
-        with transaction(self.connection):
-            self.connection.execute("DELETE FROM metrics WHERE run = ?", (run,))
-            self.connection.execute(
-                "UPDATE runs SET status = 'pending', started = NULL, ended = NULL, error = NULL, "
-                "result = NULL WHERE id = ?",
-                (run,),
-            )
+    @_names_the_file
+    def reset_run(self, run: int) -> int:
+        """Forget the run's rows and make it ``pending`` in a new attempt; return its number.
 
-    def start_run(self, run: int) -> None:
-        """Mark ``run`` running, with its start time and the package versions."""
-        with transaction(self.connection):
-            self.connection.execute(
-                "UPDATE runs SET status = 'running', started = ?, versions = ?, worker = ?, "
-                "attempts = attempts + 1 WHERE id = ?",
-                (time.time(), json.dumps(package_versions()), os.getpid(), run),
-            )
+        The number is the fencing token: only a writer holding it can start, stage rows for,
+        finish or fail this attempt.
+        """
+        return self.reset_runs([run])[run]
 
+    @_names_the_file
+    def reset_runs(self, runs: Iterable[int]) -> dict[int, int]:
+        """:meth:`reset_run` of every run of ``runs`` in one transaction: run -> attempt."""
+        attempts = {}
+        with transaction(self.connection):
+            for run in runs:
+                self._drop_rows(run)
+                self.connection.execute(
+                    "UPDATE runs SET status = 'pending', started = NULL, ended = NULL, "
+                    "wall_time = NULL, error = NULL, result = NULL, worker = NULL, "
+                    "attempts = attempts + 1 WHERE id = ?",
+                    (run,),
+                )
+                attempts[run] = self._attempt(run)
+        return attempts
+
+    @_names_the_file
+    def start_run(self, run: int, attempt: int | None = None) -> int:
+        """Mark ``run`` running (start time, package versions, worker pid); return the attempt.
+
+        With ``attempt`` (from :meth:`reset_run`) the run must be ``pending`` in that attempt,
+        else :class:`StaleAttemptError`; without, a new attempt is opened.
+        """
+        fence = "attempts = ? AND status = 'pending'"
+        with transaction(self.connection):
+            if attempt is None:
+                self.connection.execute(
+                    "UPDATE runs SET attempts = attempts + 1 WHERE id = ?", (run,)
+                )
+                attempt, fence = self._attempt(run), "attempts = ?"
+            cursor = self.connection.execute(
+                "UPDATE runs SET status = 'running', started = ?, ended = NULL, versions = ?, "
+                f"worker = ? WHERE id = ? AND {fence}",
+                (time.time(), json.dumps(package_versions()), os.getpid(), run, attempt),
+            )
+            if cursor.rowcount != 1:
+                raise self._stale(run, attempt)
+        return attempt
+
+    @_names_the_file
     def fail_run(self, run: int, error: str) -> None:
-        """Mark ``run`` failed with ``error``."""
+        """Mark ``run`` failed with ``error`` and drop its rows (whatever its attempt)."""
         with transaction(self.connection):
+            self._drop_rows(run)
             self.connection.execute(
                 "UPDATE runs SET status = 'failed', ended = ?, error = ? WHERE id = ?",
                 (time.time(), error, run),
             )
 
-    def writer(self, run: int, *, batch_size: int = 1000) -> MetricWriter:
-        """A batched metric writer for ``run`` (marks it running)."""
-        self.start_run(run)
-        return MetricWriter(self.connection, run, batch_size)
+    def writer(
+        self, run: int, *, batch_size: int = 1000, attempt: int | None = None
+    ) -> MetricWriter:
+        """A metric writer for ``run``, which it marks running (see :meth:`start_run`)."""
+        return MetricWriter(self, run, self.start_run(run, attempt), batch_size)
+
+    # -- the fenced writes of one attempt (MetricWriter's) --------------------------------
+    def _attempt(self, run: int) -> int:
+        row = self.connection.execute("SELECT attempts FROM runs WHERE id = ?", (run,)).fetchone()
+        if row is None:
+            raise StoreError(f"{self.path}: no run with id {run}")
+        return int(row[0])
+
+    def _drop_rows(self, run: int) -> None:
+        self.connection.execute("DELETE FROM metrics WHERE run = ?", (run,))
+        self.connection.execute("DELETE FROM staged_metrics WHERE run = ?", (run,))
+
+    def _stale(self, run: int, attempt: int | None) -> StaleAttemptError:
+        row = self.connection.execute(
+            "SELECT attempts, status FROM runs WHERE id = ?", (run,)
+        ).fetchone()
+        now = f"attempt {row[0]}, {row[1]}" if row else "no such run"
+        return StaleAttemptError(
+            f"{self.path}: run {run} attempt {attempt} is stale (the run is at {now}); "
+            "nothing was written"
+        )
+
+    def _is_current(self, run: int, attempt: int) -> bool:
+        return (
+            self.connection.execute(
+                "SELECT 1 FROM runs WHERE id = ? AND attempts = ? AND status = 'running'",
+                (run, attempt),
+            ).fetchone()
+            is not None
+        )
+
+    @_names_the_file
+    def stage_metrics(self, run: int, attempt: int, rows: list[Row]) -> None:
+        """Stage ``rows`` of ``attempt`` of ``run`` (not yet its metrics); fenced."""
+        with transaction(self.connection):
+            if not self._is_current(run, attempt):
+                raise self._stale(run, attempt)
+            self.connection.executemany(
+                "INSERT INTO staged_metrics (attempt, run, step, episode, name, value) "
+                "VALUES (?, ?, ?, ?, ?, ?)",
+                [(attempt, *row) for row in rows],
+            )
+
+    @_names_the_file
+    def finish_attempt(
+        self, run: int, attempt: int, rows: list[Row], wall_time: float, result: dict[str, Any]
+    ) -> None:
+        """In one fenced transaction: replace the run's rows by the attempt's, mark it finished."""
+        with transaction(self.connection):
+            cursor = self.connection.execute(
+                "UPDATE runs SET status = 'finished', ended = ?, wall_time = ?, result = ?, "
+                "error = NULL WHERE id = ? AND attempts = ? AND status = 'running'",
+                (time.time(), wall_time, json.dumps(result), run, attempt),
+            )
+            if cursor.rowcount != 1:
+                raise self._stale(run, attempt)  # rolls back
+            self.connection.execute("DELETE FROM metrics WHERE run = ?", (run,))
+            self.connection.execute(
+                "INSERT INTO metrics (run, step, episode, name, value) SELECT run, step, "
+                "episode, name, value FROM staged_metrics WHERE run = ? AND attempt = ? "
+                "ORDER BY rowid",
+                (run, attempt),
+            )
+            self.connection.executemany(
+                "INSERT INTO metrics (run, step, episode, name, value) VALUES (?, ?, ?, ?, ?)",
+                rows,
+            )
+            self.connection.execute("DELETE FROM staged_metrics WHERE run = ?", (run,))
+
+    @_names_the_file
+    def fail_attempt(self, run: int, attempt: int, message: str) -> None:
+        """Mark the run failed with ``message`` and drop its rows; fenced.
+
+        A stale attempt changes nothing but drops its own staged rows.
+        """
+        with transaction(self.connection):
+            cursor = self.connection.execute(
+                "UPDATE runs SET status = 'failed', ended = ?, error = ? "
+                "WHERE id = ? AND attempts = ? AND status = 'running'",
+                (time.time(), message, run, attempt),
+            )
+            if cursor.rowcount == 1:
+                self._drop_rows(run)
+            else:
+                self.connection.execute(
+                    "DELETE FROM staged_metrics WHERE run = ? AND attempt = ?", (run, attempt)
+                )
 
     # -- reading --------------------------------------------------------------------------
+    @_names_the_file
     def runs(self, experiment: int | None = None) -> list[dict[str, Any]]:
-        """Every run as a dict of its columns (config, versions and result parsed)."""
+        """Every run as a dict of its columns (JSON columns parsed)."""
         query = "SELECT * FROM runs" + (" WHERE experiment = ?" if experiment is not None else "")
         cursor = self.connection.execute(query, () if experiment is None else (experiment,))
         names = [column[0] for column in cursor.description]
         rows = []
-        for values in cursor:
+        for values in cursor.fetchall():
             row = dict(zip(names, values, strict=True))
-            for column in ("config", "versions", "result"):
+            for column in ("config", "versions", "result", "identity_json"):
                 row[column] = json.loads(row[column]) if row[column] else None
             rows.append(row)
         return rows
 
+    @_names_the_file
     def experiments(self) -> list[tuple[int, str]]:
         """(id, name) of every experiment in the store."""
-        return [
-            (int(i), str(n)) for i, n in self.connection.execute("SELECT id, name FROM experiments")
-        ]
+        rows = self.connection.execute("SELECT id, name FROM experiments ORDER BY id").fetchall()
+        return [(int(i), str(n)) for i, n in rows]
 
+    @_names_the_file
     def metric_rows(self, run: int, name: str) -> list[tuple[int | None, int | None, float]]:
-        """(step, episode, value) of metric ``name`` of ``run``, in logging order."""
+        """(step, episode, value) of metric ``name`` of finished run ``run``, in logging order."""
         cursor = self.connection.execute(
             "SELECT step, episode, value FROM metrics WHERE run = ? AND name = ? ORDER BY rowid",
             (run, name),
         )
-        return [(step, episode, float(value)) for step, episode, value in cursor]
+        return [(step, episode, float(value)) for step, episode, value in cursor.fetchall()]
 
+    @_names_the_file
     def metric_names(self, run: int) -> list[str]:
         """The distinct metric names of ``run``."""
         cursor = self.connection.execute("SELECT DISTINCT name FROM metrics WHERE run = ?", (run,))
-        return sorted(name for (name,) in cursor)
+        return sorted(name for (name,) in cursor.fetchall())
 
     # -- export ---------------------------------------------------------------------------
+    @_names_the_file
     def export_csv(self, folder: str | Path) -> list[Path]:
         """Write runs.csv, metrics.csv and one SB3-style ``monitor/<run>.monitor.csv`` per run."""
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        runs = self.runs()
-        columns = ["id", "key", "learner", "env", "seed", "status", "started", "ended", "wall_time"]
-        with open(folder / "runs.csv", "w", newline="", encoding="utf-8") as handle:
-            writer = csv.writer(handle)
-            writer.writerow([*columns, "config"])
-            for run in runs:
-                writer.writerow([*(run[c] for c in columns), json.dumps(run["config"])])
-        with open(folder / "metrics.csv", "w", newline="", encoding="utf-8") as handle:
-            writer = csv.writer(handle)
-            writer.writerow(["run", "step", "episode", "name", "value"])
-            writer.writerows(
-                self.connection.execute(
-                    "SELECT run, step, episode, name, value FROM metrics ORDER BY rowid"
-                )
-            )
-        written = [folder / "runs.csv", folder / "metrics.csv"]
-        for run in runs:
-            written.append(self._export_monitor(folder / "monitor", run))
-        return written
-
-    def _export_monitor(self, folder: Path, run: dict[str, Any]) -> Path:
-        """Stable-Baselines3's monitor.csv: a JSON comment line, then r, l, t per episode."""
-        folder.mkdir(parents=True, exist_ok=True)
-        path = folder / f"run{run['id']:05d}.monitor.csv"
-        returns = self.metric_rows(run["id"], "rollout/episode_return")
-        lengths = self.metric_rows(run["id"], "rollout/episode_length")
-        times = self.metric_rows(run["id"], "rollout/episode_time")
-        header = {"t_start": run["started"] or 0.0, "env_id": run["env"], "key": run["key"]}
-        with open(path, "w", newline="", encoding="utf-8") as handle:
-            handle.write("#" + json.dumps(header) + "\n")
-            writer = csv.writer(handle)
-            writer.writerow(["r", "l", "t"])
-            for index, (_, _, value) in enumerate(returns):
-                length = int(lengths[index][2]) if index < len(lengths) else ""
-                elapsed = round(times[index][2], 6) if index < len(times) else ""
-                writer.writerow([value, length, elapsed])
-        return path
+        return export_csv(self, folder)
 
 
 class MetricWriter:
-    """Buffers (step, episode, name, value) rows and writes them one transaction per batch."""
+    """One attempt of one run: buffers rows, stages them in batches, commits them at the end.
 
-    def __init__(self, connection: sqlite3.Connection, run: int, batch_size: int) -> None:
-        self.connection, self.run, self.batch_size = connection, run, max(1, int(batch_size))
-        self.rows: list[tuple[int, int | None, int | None, str, float]] = []
+    Nothing it logs is visible in ``metrics`` before :meth:`finish`, which replaces any rows
+    of the run and marks it finished in one transaction. Every write is fenced by the
+    attempt number: once the run was redone, :class:`StaleAttemptError` and nothing written.
+    Leaving the ``with`` on an exception marks the attempt failed and drops its rows.
+    """
+
+    def __init__(self, store: ResultsStore, run: int, attempt: int, batch_size: int) -> None:
+        self.store, self.run, self.attempt = store, run, attempt
+        self.batch_size = max(1, int(batch_size))
+        self.rows: list[Row] = []
         self.started = time.perf_counter()
         self.finished = False
 
     def log(
         self, name: str, value: float, *, step: int | None = None, episode: int | None = None
     ) -> None:
-        """Buffer one metric value; flush when the batch is full."""
+        """Buffer one metric value; stage the batch when it is full."""
         self.rows.append((self.run, step, episode, name, float(value)))
         if len(self.rows) >= self.batch_size:
             self.flush()
 
-    def log_many(
-        self,
-        name: str,
-        values: Sequence[float],
-        steps: Sequence[int | None],
-        episodes: Sequence[int | None],
-    ) -> None:
-        """Buffer many values of one metric."""
-        for value, step, episode in zip(values, steps, episodes, strict=True):
-            self.log(name, value, step=step, episode=episode)
-
     def flush(self) -> None:
-        """Write the buffered rows in one transaction."""
-        if not self.rows:
-            return
-        with transaction(self.connection):
-            self.connection.executemany(
-                "INSERT INTO metrics (run, step, episode, name, value) VALUES (?, ?, ?, ?, ?)",
-                self.rows,
-            )
-        self.rows = []
+        """Stage the buffered rows in one transaction (not yet the run's metrics)."""
+        if self.rows:
+            self.store.stage_metrics(self.run, self.attempt, self.rows)
+            self.rows = []
 
     def finish(self, result: dict[str, Any] | None = None) -> None:
-        """Write the last batch and mark the run finished, in one transaction."""
+        """Commit the run's rows and mark it finished, in one fenced transaction."""
         wall_time = time.perf_counter() - self.started
-        with transaction(self.connection):
-            self.connection.executemany(
-                "INSERT INTO metrics (run, step, episode, name, value) VALUES (?, ?, ?, ?, ?)",
-                self.rows,
-            )
-            self.connection.execute(
-                "UPDATE runs SET status = 'finished', ended = ?, wall_time = ?, result = ?, "
-                "error = NULL WHERE id = ?",
-                (time.time(), wall_time, json.dumps(result or {}), self.run),
-            )
+        self.store.finish_attempt(self.run, self.attempt, self.rows, wall_time, result or {})
         self.rows = []
         self.finished = True
+
+    def fail(self, message: str) -> None:
+        """Record ``message`` as the run's error and drop its rows (fenced)."""
+        self.rows = []
+        self.store.fail_attempt(self.run, self.attempt, message)
 
     def __enter__(self) -> MetricWriter:
         return self
@@ -353,45 +587,5 @@ class MetricWriter:
         if kind is None:
             if not self.finished:
                 self.finish()
-            return
-        self.flush()
-        message = f"{kind.__name__}: {error}"
-        with transaction(self.connection):
-            self.connection.execute(
-                "UPDATE runs SET status = 'failed', ended = ?, error = ? WHERE id = ?",
-                (time.time(), message, self.run),
-            )
-
-
-def export_tensorboard(store: ResultsStore, folder: str | Path) -> list[Path]:
-    """Write one TensorBoard event folder per run (needs the ``tensorboard`` package).
-
-    Scalars are the metrics table, with the metric name as the tag and the step (or, for
-    per-episode metrics without a step, the episode) as the step. Written with
-    tensorboard's own event-file writer, so neither torch nor TensorFlow is needed.
-    """
-    import importlib.util
-
-    if importlib.util.find_spec("tensorboard") is None:
-        raise RuntimeError(
-            "TensorBoard export needs the tensorboard package: pip install tensorboard"
-        )
-    from tensorboard.compat.proto.event_pb2 import Event
-    from tensorboard.compat.proto.summary_pb2 import Summary
-    from tensorboard.summary.writer.event_file_writer import EventFileWriter
-
-    folder = Path(folder)
-    written = []
-    for run in store.runs():
-        target = folder / f"run{run['id']:05d}"
-        writer = EventFileWriter(str(target))
-        for name in store.metric_names(run["id"]):
-            for step, episode, value in store.metric_rows(run["id"], name):
-                summary = Summary(value=[Summary.Value(tag=name, simple_value=float(value))])
-                position = step if step is not None else episode
-                writer.add_event(
-                    Event(wall_time=time.time(), step=int(position or 0), summary=summary)
-                )
-        writer.close()
-        written.append(target)
-    return written
+        elif not issubclass(kind, StaleAttemptError):
+            self.fail(f"{kind.__name__}: {error}")

@@ -26,8 +26,8 @@ from rlcore.model_based.loop import (
 )
 from rlcore.saving import load_file, save_file
 from rlcore.seeding import generator_from_state, generator_state, make_rng
-from rlcore.validation import check_env
 from rlcore.tabular.exploration import EpsilonGreedy
+from rlcore.validation import check_env
 
 __all__ = ["ModelLearner", "check_discrete_env", "check_state"]
 
@@ -43,7 +43,7 @@ def check_discrete_env(env: Any, learner: str = "a model-based learner") -> tupl
             raise ValueError(
                 f"a tabular learner needs a Discrete {name} starting at 0; got {space!r}"
             )
-    return int(env.observation_space.n), int(env.action_space.n)  # type: ignore[attr-defined]
+    return int(env.observation_space.n), int(env.action_space.n)
 
 
 def check_state(value: Any, num_states: int, name: str = "state") -> int:

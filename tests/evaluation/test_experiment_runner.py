@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from rlcore.evaluation.experiment import ExperimentError
 from rlcore.evaluation.experiment_file import parse_experiment
 from rlcore.evaluation.runner import run_experiment
 from rlcore.evaluation.store import ResultsStore
@@ -119,13 +120,32 @@ def test_rerun_skips_finished_and_retries_failed(serial, tmp_path):
     assert results(tmp_path) == results(serial)
 
 
-def test_a_failing_run_is_recorded_with_its_error(tmp_path):
-    text = TINY.replace('planning_interval = 10', 'smoothing = -1.0')
-    result = run_experiment(parse_experiment(text), tmp_path, backend="serial", progress=False)
-    assert (result.failed, result.finished) == (2, 5) and not result.complete
+BROKEN = TINY + """
+[[grid]]
+name = "broken"
+env = { id = "CartPole-v1" }
+[[grid.learner]]
+name = "value-iteration"
+"""
+
+
+def test_a_failing_run_is_recorded_with_its_error_and_no_rows(tmp_path):
+    # CartPole has no model to solve: the preflight refuses it; unchecked, each of its two runs
+    # fails when it runs
+    with pytest.raises(ExperimentError, match="no known model"):
+        run_experiment(parse_experiment(BROKEN), tmp_path, backend="serial", progress=False)
+    assert not (tmp_path / "results.sqlite").exists()
+    result = run_experiment(parse_experiment(BROKEN), tmp_path, backend="serial", progress=False,
+                            check=False)
+    assert (result.failed, result.finished) == (2, 7) and not result.complete
     with ResultsStore(tmp_path / "results.sqlite") as store:
         failed = [r for r in store.runs() if r["status"] == "failed"]
-    assert "smoothing" in failed[0]["error"]
+        assert [store.metric_names(r["id"]) for r in failed] == [[], []]
+    assert "no known model" in failed[0]["error"]
+    assert not (tmp_path / "results.sqlite.holder").exists()  # the lock's holder is gone
+    again = run_experiment(parse_experiment(BROKEN), tmp_path, backend="serial", progress=False,
+                           check=False)
+    assert (again.skipped, again.finished, again.failed) == (7, 0, 2)  # redone, failed again
 
 
 KILLED = """

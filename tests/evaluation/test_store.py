@@ -1,4 +1,4 @@
-"""The SQLite results store: WAL, batched writes, failures, exports."""
+"""The SQLite results store: WAL, staged batches committed with the status, failures, exports."""
 
 from __future__ import annotations
 
@@ -9,7 +9,12 @@ import sqlite3
 
 import pytest
 
-from rlcore.evaluation.store import ResultsStore, export_tensorboard, package_versions
+from rlcore.evaluation.store import (
+    ResultsStore,
+    export_tensorboard,
+    identity_hash,
+    package_versions,
+)
 
 
 def _store(tmp_path, runs=1):
@@ -23,7 +28,9 @@ def test_wal_mode_tables_and_versions(tmp_path):
     store, experiment, ids = _store(tmp_path)
     assert store.connection.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
     tables = {row[0] for row in store.connection.execute("SELECT name FROM sqlite_master")}
-    assert {"experiments", "runs", "metrics"} <= tables
+    assert {"rlcore_store", "experiments", "runs", "metrics", "staged_metrics"} <= tables
+    marker = store.connection.execute("SELECT format, version FROM rlcore_store").fetchall()
+    assert marker == [("rlcore-results", 1)]
     assert store.add_experiment("demo", "other") == experiment  # the same experiment again
     with store.writer(ids["r/0"]) as writer:
         writer.log("x", 1.0, step=1)
@@ -31,35 +38,68 @@ def test_wal_mode_tables_and_versions(tmp_path):
     assert run["status"] == "finished" and run["wall_time"] >= 0
     assert run["versions"]["numpy"] and run["versions"]["gymnasium"]
     assert set(package_versions()) >= {"rlcore", "numpy", "gymnasium", "torch"}
+    store.close()
+    with ResultsStore(tmp_path / "results.sqlite") as reopened:  # an rlcore store: accepted
+        assert reopened.statuses(experiment) == {"r/0": "finished"}
 
 
-def test_batches_are_visible_to_another_connection_only_when_flushed(tmp_path):
+def test_rows_are_staged_in_batches_and_committed_with_the_status(tmp_path):
     store, _, ids = _store(tmp_path)
     reader = sqlite3.connect(str(store.path))
+
+    def counts():
+        return tuple(reader.execute(f"SELECT COUNT(*) FROM {table}").fetchone()[0]
+                     for table in ("metrics", "staged_metrics"))
+
     writer = store.writer(ids["r/0"], batch_size=3)
     writer.log("x", 1.0, step=1)
     writer.log("x", 2.0, step=2)
-    assert reader.execute("SELECT COUNT(*) FROM metrics").fetchone()[0] == 0
-    writer.log("x", 3.0, step=3)  # the batch is full: one transaction
-    assert reader.execute("SELECT COUNT(*) FROM metrics").fetchone()[0] == 3
+    assert counts() == (0, 0)
+    writer.log("x", 3.0, step=3)  # the batch is full: staged in one transaction
+    assert counts() == (0, 3)
     writer.log("x", 4.0, step=4)
     assert store.status(ids["r/0"]) == "running"
-    writer.finish({"values": [1.0]})
-    assert reader.execute("SELECT COUNT(*) FROM metrics").fetchone()[0] == 4
+    assert store.metric_rows(ids["r/0"], "x") == []  # nothing of a running run is visible
+    writer.finish({"values": [1.0]})  # the rows and the status, in one transaction
+    assert counts() == (4, 0)
     assert store.status(ids["r/0"]) == "finished"
     assert store.runs()[0]["result"] == {"values": [1.0]}
+    assert [value for _, _, value in store.metric_rows(ids["r/0"], "x")] == [1.0, 2.0, 3.0, 4.0]
 
 
-def test_an_exception_marks_the_run_failed_and_keeps_its_flushed_rows(tmp_path):
+def test_an_exception_marks_the_run_failed_and_drops_its_rows(tmp_path):
     store, _, ids = _store(tmp_path)
     with pytest.raises(RuntimeError), store.writer(ids["r/0"], batch_size=1) as writer:
         writer.log("x", 1.0, step=1)
         raise RuntimeError("boom")
     assert store.status(ids["r/0"]) == "failed"
     assert "boom" in store.runs()[0]["error"]
-    assert store.metric_rows(ids["r/0"], "x") == [(1, None, 1.0)]
-    store.reset_run(ids["r/0"])
-    assert store.status(ids["r/0"]) == "pending" and store.metric_rows(ids["r/0"], "x") == []
+    assert store.metric_rows(ids["r/0"], "x") == []
+    assert store.connection.execute("SELECT COUNT(*) FROM staged_metrics").fetchone()[0] == 0
+    assert store.reset_run(ids["r/0"]) == 2  # a new attempt
+    assert store.status(ids["r/0"]) == "pending" and store.runs()[0]["error"] is None
+
+
+def test_a_redone_run_replaces_its_rows(tmp_path):
+    store, _, ids = _store(tmp_path)
+    for value in (1.0, 2.0):
+        with store.writer(ids["r/0"], batch_size=1) as writer:
+            writer.log("x", value, step=1)
+            writer.log("y", value, step=1)
+    assert store.metric_rows(ids["r/0"], "x") == [(1, None, 2.0)]
+    assert store.metric_names(ids["r/0"]) == ["x", "y"]
+    assert store.runs()[0]["attempts"] == 2
+    store.fail_run(ids["r/0"], "made up")  # a failed run holds no rows
+    assert store.metric_names(ids["r/0"]) == []
+
+
+def test_identities_are_stored_with_their_hash(tmp_path):
+    store = ResultsStore(tmp_path / "results.sqlite")
+    experiment = store.add_experiment("demo", "")
+    identity = json.dumps({"config": {"epsilon": 0.2}}, sort_keys=True)
+    store.add_runs(experiment, [("r/0", "q-learning", "hallway", 0, "{}")], {"r/0": identity})
+    assert store.identities(experiment) == {"r/0": (identity_hash(identity), identity)}
+    assert store.runs()[0]["identity_json"] == {"config": {"epsilon": 0.2}}
 
 
 def test_running_runs_are_marked_failed_on_resume(tmp_path):
