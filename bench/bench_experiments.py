@@ -3,7 +3,7 @@
     python bench/bench_experiments.py            # the full run (about a minute)
     python bench/bench_experiments.py --quick    # a smoke run (seconds)
 
-1. Rows per second logged through :class:`rlcore.evaluation.store.MetricWriter` (SQLite in
+1. Rows per second logged through :class:`rlcore.experiments.store.MetricWriter` (SQLite in
    WAL mode, one transaction per batch) for several batch sizes, against a plain
    ``csv.writer`` writing the same rows to a file, and against one SQLite transaction per row.
 2. Wall time of a grid of 20 tabular runs (Q-learning on FrozenLake) on the serial and the
@@ -24,9 +24,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import print_table
 
-from rlcore.evaluation.experiment_file import parse_experiment
-from rlcore.evaluation.runner import run_experiment
-from rlcore.evaluation.store import ResultsStore
+from rlcore.experiments.experiment_file import parse_experiment
+from rlcore.experiments.runner import run_experiment
+from rlcore.experiments.store import ResultsStore
 
 GRID = """
 [experiment]

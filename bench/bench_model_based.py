@@ -20,9 +20,9 @@ import time
 import numpy as np
 
 from rlcore.envs import random_mdp
+from rlcore.experiments.model_based_comparison import sample_efficiency_table
 from rlcore.mdp import TabularMDP, value_iteration
 from rlcore.model_based import TransitionCounts
-from rlcore.model_based.comparison import sample_efficiency_table
 
 TOL = 1e-6
 GAMMA = 0.95

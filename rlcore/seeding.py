@@ -19,7 +19,9 @@ import numpy as np
 SeedLike: TypeAlias = "int | np.random.Generator | np.random.SeedSequence | None"
 
 __all__ = [
+    "ENV_CHILD",
     "SeedLike",
+    "env_seed",
     "generator_from_state",
     "generator_state",
     "make_rng",
@@ -74,6 +76,23 @@ def spawn_seeds(seed: SeedLike, count: int) -> list[int]:
         raise ValueError(f"count must be a non-negative integer; got {count!r}")
     children = _seed_sequence(seed).spawn(int(count))
     return [int(child.generate_state(2, np.uint32).view(np.uint64)[0] >> 1) for child in children]
+
+
+#: The child of a learner's seed that seeds its env's first reset (see :func:`env_seed`).
+ENV_CHILD = 1
+
+
+def env_seed(seed: int) -> int:
+    """The seed of a learner's env: its first reset's, the one rule of every learner's loop.
+
+    It is child :data:`ENV_CHILD` of ``spawn_seeds(seed, ...)`` (which depends only on the
+    seed and the index), so a learner's other streams take the other children. Every later
+    reset continues the env's own generator.
+
+    >>> env_seed(0) == spawn_seeds(0, 2)[1]
+    True
+    """
+    return spawn_seeds(seed, ENV_CHILD + 1)[ENV_CHILD]
 
 
 def spawn_rngs(seed: SeedLike, count: int) -> list[np.random.Generator]:

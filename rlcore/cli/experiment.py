@@ -5,7 +5,7 @@ and the report go to ``--out`` (default ``runs/<name>-<timestamp>``); running ag
 same ``--out`` resumes: finished runs are skipped, failed or killed ones redone.
 
 Everything is checked before anything is written
-(:func:`rlcore.evaluation.preflight.check_experiment`): a bad file, backend or folder is one
+(:func:`rlcore.experiments.preflight.check_experiment`): a bad file, backend or folder is one
 ``Error:`` line and leaves no folder behind.
 """
 
@@ -17,16 +17,16 @@ from pathlib import Path
 
 import click
 
-from rlcore.evaluation.experiment import Experiment, ExperimentError
-from rlcore.evaluation.experiment_file import (
+from rlcore.experiments.experiment_file import (
     builtin_suite_text,
     parse_experiment,
     read_experiment_text,
 )
-from rlcore.evaluation.preflight import MAX_RUNS, cells, check_experiment
-from rlcore.evaluation.registry import LEARNERS
-from rlcore.evaluation.runner import BACKENDS, ExperimentResult, run_experiment
-from rlcore.evaluation.store import ResultsStore
+from rlcore.experiments.preflight import MAX_RUNS, cells, check_experiment
+from rlcore.experiments.registry import LEARNERS
+from rlcore.experiments.runner import BACKENDS, ExperimentResult, run_experiment
+from rlcore.experiments.spec import Experiment, ExperimentError
+from rlcore.experiments.store import ResultsStore
 
 __all__ = ["experiment"]
 
@@ -175,7 +175,7 @@ def _finish(result: ExperimentResult, folder: Path, report: bool) -> None:
     if report and result.skipped + result.finished == 0:
         click.echo("no report: no run has finished", err=True)
     elif report:
-        from rlcore.evaluation.report import write_report
+        from rlcore.experiments.report import write_report
 
         written = write_report(folder)
         click.echo(f"report: {written.html} ({len(written.figures)} figures)")

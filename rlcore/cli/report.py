@@ -9,8 +9,8 @@ from pathlib import Path
 
 import click
 
-from rlcore.evaluation.report import write_report
-from rlcore.evaluation.store import STORE_NAME, ResultsStore, export_tensorboard
+from rlcore.experiments.report import write_report
+from rlcore.experiments.store import STORE_NAME, ResultsStore, export_tensorboard
 
 __all__ = ["report"]
 

@@ -25,7 +25,7 @@ from rlcore.deep.networks import parameter_count
 from rlcore.deep.replay import DEFAULT_MEMORY_LIMIT
 from rlcore.envs import env_for_file
 from rlcore.saving import SavedFile, load_file, save_file
-from rlcore.tabular.schedules import Linear, schedule_from_dict, schedule_to_dict
+from rlcore.schedules import Linear, schedule_from_dict, schedule_to_dict
 
 __all__ = ["load_dqn", "load_weights", "save_dqn"]
 

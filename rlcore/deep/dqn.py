@@ -31,14 +31,14 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from rlcore.budget import check_budget
 from rlcore.deep.config import DQNConfig
 from rlcore.deep.losses import LOSSES, td_targets
 from rlcore.deep.networks import QNetwork, SharedQNetwork, build_q_network
 from rlcore.deep.replay import DEFAULT_MEMORY_LIMIT, ReplayBuffer
 from rlcore.envs import check_discrete_action
+from rlcore.schedules import Linear
 from rlcore.seeding import make_rng, spawn_seeds
-from rlcore.tabular.schedules import Linear
-from rlcore.tabular.stopping import check_budget
 from rlcore.validation import check_env
 
 __all__ = ["DQN"]

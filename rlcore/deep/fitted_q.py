@@ -28,11 +28,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from rlcore.budget import check_budget
 from rlcore.deep.regressors import MLPRegressor, Regressor
+from rlcore.exploration import greedy_action
+from rlcore.schedules import Schedule, as_schedule
 from rlcore.seeding import make_rng, spawn_seeds
-from rlcore.tabular.exploration import greedy_action
-from rlcore.tabular.schedules import Schedule, as_schedule
-from rlcore.tabular.stopping import check_budget
 from rlcore.validation import check_env
 
 __all__ = ["FittedQ"]

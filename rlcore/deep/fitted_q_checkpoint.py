@@ -19,7 +19,7 @@ from rlcore.deep.networks import _mlp_parameters
 from rlcore.deep.regressors import MLPRegressor
 from rlcore.envs import env_for_file
 from rlcore.saving import load_file, save_file
-from rlcore.tabular.schedules import schedule_from_dict, schedule_to_dict
+from rlcore.schedules import schedule_from_dict, schedule_to_dict
 
 __all__ = ["load_fitted_q", "save_fitted_q"]
 

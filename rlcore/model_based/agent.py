@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from rlcore.exploration import EpsilonGreedy, greedy_action
 from rlcore.mdp import value_iteration
 from rlcore.model_based.counts import TransitionCounts
 from rlcore.model_based.learner import (
@@ -37,8 +38,7 @@ from rlcore.model_based.learner import (
     check_number,
     check_state,
 )
-from rlcore.tabular.exploration import EpsilonGreedy, greedy_action
-from rlcore.tabular.schedules import Schedule, schedule_from_dict, schedule_to_dict
+from rlcore.schedules import Schedule, schedule_from_dict, schedule_to_dict
 
 __all__ = ["EXPLORATIONS", "REPLANNING", "ModelBasedAgent"]
 

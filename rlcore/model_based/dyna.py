@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from rlcore.exploration import EpsilonGreedy
 from rlcore.model_based.counts import TransitionCounts
 from rlcore.model_based.learner import (
     ModelLearner,
@@ -36,8 +37,7 @@ from rlcore.model_based.learner import (
     check_integer,
     check_number,
 )
-from rlcore.tabular.exploration import EpsilonGreedy
-from rlcore.tabular.schedules import Schedule, as_schedule, schedule_from_dict, schedule_to_dict
+from rlcore.schedules import Schedule, as_schedule, schedule_from_dict, schedule_to_dict
 from rlcore.tabular.updates import q_learning_update
 
 __all__ = ["DynaQ", "sample_model"]

@@ -16,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 from rlcore.envs import env_for_file
+from rlcore.exploration import EpsilonGreedy
 from rlcore.mdp import greedy_policy
 from rlcore.model_based.counts import TransitionCounts
 from rlcore.model_based.loop import (
@@ -26,7 +27,6 @@ from rlcore.model_based.loop import (
 )
 from rlcore.saving import load_file, save_file
 from rlcore.seeding import generator_from_state, generator_state, make_rng
-from rlcore.tabular.exploration import EpsilonGreedy
 from rlcore.validation import check_env
 
 __all__ = ["ModelLearner", "check_discrete_env", "check_state"]

@@ -18,9 +18,9 @@ from typing import Any, Protocol
 import gymnasium as gym
 from tqdm import tqdm
 
+from rlcore.budget import check_budget
 from rlcore.envs import TabularEnv
 from rlcore.seeding import generator_from_state, generator_state
-from rlcore.tabular.stopping import check_budget
 
 __all__ = [
     "EpisodeProgress",

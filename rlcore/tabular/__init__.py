@@ -6,17 +6,17 @@
 [1, 1, 1, 1]
 """
 
-from rlcore.tabular.batched import BatchedResult, run_batched
-from rlcore.tabular.exploration import EpsilonGreedy, Greedy, Softmax, greedy_action
-from rlcore.tabular.learners import LEARNERS, ExpectedSarsa, QLearning, Sarsa, TabularLearner
-from rlcore.tabular.schedules import (
+from rlcore.budget import StoppingRules, StopReason
+from rlcore.exploration import EpsilonGreedy, Greedy, Softmax, greedy_action
+from rlcore.schedules import (
     Constant,
     Exponential,
     Linear,
     VisitCount,
     parse_schedule,
 )
-from rlcore.tabular.stopping import StoppingRules, StopReason
+from rlcore.tabular.batched import BatchedResult, run_batched
+from rlcore.tabular.learners import LEARNERS, ExpectedSarsa, QLearning, Sarsa, TabularLearner
 from rlcore.tabular.updates import (
     expected_sarsa_update,
     q_learning_update,

@@ -35,11 +35,11 @@ import gymnasium as gym
 import numpy as np
 
 from rlcore.envs import TabularEnv
+from rlcore.exploration import EpsilonGreedy, Greedy, as_exploration
 from rlcore.mdp import TabularMDP, value_iteration
+from rlcore.schedules import Constant, Schedule, VisitCount, as_schedule
 from rlcore.seeding import make_rng, spawn_seeds
-from rlcore.tabular.exploration import EpsilonGreedy, Greedy, as_exploration
 from rlcore.tabular.learners import LEARNERS, TabularLearner
-from rlcore.tabular.schedules import Constant, Schedule, VisitCount, as_schedule
 from rlcore.tabular.simulator import TabularSimulator, fast_path_env
 
 __all__ = ["BatchedResult", "run_batched"]

@@ -20,10 +20,10 @@ import gymnasium as gym
 import numpy as np
 
 from rlcore.envs import TabularEnv, env_for_file
+from rlcore.exploration import exploration_from_dict
 from rlcore.saving import SavedFile, load_file, save_file
+from rlcore.schedules import schedule_from_dict
 from rlcore.seeding import generator_from_state, generator_state
-from rlcore.tabular.exploration import exploration_from_dict
-from rlcore.tabular.schedules import schedule_from_dict
 from rlcore.tabular.streams import UniformStream
 
 if TYPE_CHECKING:

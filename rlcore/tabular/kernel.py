@@ -16,7 +16,7 @@ does the arithmetic of the single-run code, operation for operation and in the s
 (IEEE doubles; Numba neither fuses multiply-adds nor reassociates without ``fastmath``),
 which makes each batched seed bit-identical to its single run:
 
-- action: :func:`rlcore.tabular.exploration.choose` (two uniforms: explore when the first is
+- action: :func:`rlcore.exploration.choose` (two uniforms: explore when the first is
   below epsilon, then action ``floor(u * A)``, else the tie of rank ``floor(u * ties)``);
 - next state: :class:`rlcore.tabular.simulator.TabularSimulator` (one uniform for a
   stochastic row, scaled by the row's total and bisected in its cumulative sums);
@@ -130,7 +130,7 @@ def _greedy(q: np.ndarray, row: int, num_actions: int, uniform: float) -> int:
 def _choose(
     q: np.ndarray, row: int, num_actions: int, epsilon: float, u_explore: float, u_action: float
 ) -> int:
-    """Epsilon-greedy from two uniforms (rlcore.tabular.exploration.choose)."""
+    """Epsilon-greedy from two uniforms (rlcore.exploration.choose)."""
     if u_explore < epsilon:
         return int(u_action * num_actions)
     return _greedy(q, row, num_actions, u_action)

@@ -12,7 +12,7 @@ next action taken for SARSA, and sum_a' pi(a' | s') Q(s', a') for expected SARSA
 Termination stops the bootstrap; truncation (a time limit) does not.
 
 Randomness: one ``seed`` fixes a run. It is split (``spawn_seeds(seed, 2)``) into the
-exploration stream (two uniforms per action choice, see :func:`~rlcore.tabular.exploration.choose`)
+exploration stream (two uniforms per action choice, see :func:`~rlcore.exploration.choose`)
 and the seed given to the env's first ``reset``; later episodes continue the env's generator.
 
 The discount: ``gamma`` is the learner's own (0.99 by default, as API.md fixes), whatever
@@ -30,12 +30,12 @@ from typing import Any, ClassVar, Literal
 import gymnasium as gym
 import numpy as np
 
+from rlcore.budget import StoppingRules, StopReason
+from rlcore.exploration import Exploration, as_exploration, choose, strategy_probabilities
 from rlcore.mdp import greedy_policy
+from rlcore.schedules import Constant, Schedule, as_schedule
 from rlcore.seeding import spawn_seeds
-from rlcore.tabular.exploration import Exploration, as_exploration, choose, strategy_probabilities
-from rlcore.tabular.schedules import Constant, Schedule, as_schedule
 from rlcore.tabular.simulator import TabularSimulator, fast_path_env
-from rlcore.tabular.stopping import StoppingRules, StopReason
 from rlcore.tabular.streams import UniformStream
 from rlcore.tabular.updates import expected_value, td_update
 from rlcore.validation import check_discrete, check_env
@@ -209,7 +209,7 @@ class TabularLearner:
         ``callback(learner)`` is called before the first step and after every
         ``callback.every`` steps (attribute, default 1) when ``num_timesteps`` is a
         multiple of it; returning False stops learning. Why it stopped is in
-        :attr:`last_stop`. See :mod:`rlcore.tabular.stopping` for the rules.
+        :attr:`last_stop`. See :mod:`rlcore.budget` for the rules.
         """
         from rlcore.tabular.loop import run_loop
 
@@ -233,7 +233,7 @@ class TabularLearner:
 
     def hyperparameters(self) -> dict[str, Any]:
         """The constructor's arguments as JSON-able data."""
-        from rlcore.tabular.schedules import schedule_to_dict
+        from rlcore.schedules import schedule_to_dict
 
         return {
             "learning_rate": schedule_to_dict(self.learning_rate),

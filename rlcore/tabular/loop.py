@@ -15,10 +15,10 @@ from typing import TYPE_CHECKING, Any
 
 from tqdm import tqdm
 
-from rlcore.tabular.exploration import EpsilonGreedy, choose, greedy_choice
-from rlcore.tabular.schedules import Constant
+from rlcore.budget import StoppingRules, StopReason
+from rlcore.exploration import EpsilonGreedy, choose, greedy_choice
+from rlcore.schedules import Constant
 from rlcore.tabular.simulator import direct_step
-from rlcore.tabular.stopping import StoppingRules, StopReason
 
 if TYPE_CHECKING:
     from rlcore.tabular.learners import TabularLearner

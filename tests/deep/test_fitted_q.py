@@ -127,9 +127,9 @@ def test_bad_input_is_refused_naming_the_value():
 
 def test_a_bad_budget_is_refused_naming_the_value():
     agent = FittedQ(HallwayEnv(), seed=0)
-    with pytest.raises(ValueError, match="total_steps must be a non-negative integer; got -5"):
+    with pytest.raises(ValueError, match="total_steps must be an integer >= 0; got -5"):
         agent.learn(-5)
-    with pytest.raises(ValueError, match=r"episodes must be a non-negative integer; got 2\.5"):
+    with pytest.raises(ValueError, match=r"episodes must be an integer >= 0; got 2\.5"):
         agent.learn(episodes=2.5)
     with pytest.raises(ValueError, match="learn needs total_steps or episodes"):
         agent.learn()

@@ -139,7 +139,7 @@ def test_bad_env_and_steps() -> None:
         agent.update(0, 2, 0.0, 1, False)
     with pytest.raises(ValueError, match=r"observation 9 is outside 0\.\.4"):
         agent.predict(9)
-    with pytest.raises(ValueError, match="total_steps must be a non-negative integer; got -5"):
+    with pytest.raises(ValueError, match="total_steps must be an integer >= 0; got -5"):
         agent.learn(-5)
     with pytest.raises(ValueError, match="needs total_steps or episodes"):
         agent.learn()

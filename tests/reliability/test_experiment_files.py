@@ -3,7 +3,7 @@
 Every bad file, backend or folder is refused by ``rlcore experiment`` with a non-zero exit,
 exactly one output line ``Error: ...`` naming the bad value, no traceback, and no experiment
 folder (so no results.sqlite) left behind. The library path is
-``rlcore.evaluation.preflight.check_experiment``.
+``rlcore.experiments.preflight.check_experiment``.
 """
 
 from __future__ import annotations
@@ -19,10 +19,10 @@ import pytest
 from click.testing import CliRunner, Result
 
 from rlcore.cli import main
-from rlcore.evaluation.experiment import ExperimentError
-from rlcore.evaluation.experiment_file import load_experiment, parse_experiment
-from rlcore.evaluation.preflight import MAX_RUNS, check_experiment, count_runs
-from rlcore.evaluation.registry import LEARNERS
+from rlcore.experiments.experiment_file import load_experiment, parse_experiment
+from rlcore.experiments.preflight import MAX_RUNS, check_experiment, count_runs
+from rlcore.experiments.registry import LEARNERS
+from rlcore.experiments.spec import ExperimentError
 
 GOOD = """
 [experiment]

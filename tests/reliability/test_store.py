@@ -20,9 +20,9 @@ from pathlib import Path
 
 import pytest
 
-from rlcore.evaluation.experiment_file import parse_experiment
-from rlcore.evaluation.runner import HOLDER_NAME, run_experiment
-from rlcore.evaluation.store import (
+from rlcore.experiments.experiment_file import parse_experiment
+from rlcore.experiments.runner import HOLDER_NAME, run_experiment
+from rlcore.experiments.store import (
     ResultsStore,
     StaleAttemptError,
     StoreError,
@@ -68,8 +68,8 @@ name = "thompson"
 
 RUNNER = """
 import sys
-from rlcore.evaluation.experiment_file import load_experiment
-from rlcore.evaluation.runner import run_experiment
+from rlcore.experiments.experiment_file import load_experiment
+from rlcore.experiments.runner import run_experiment
 run_experiment(load_experiment(sys.argv[1]), sys.argv[2], backend="process", workers=2,
                progress=False)
 """

@@ -4,6 +4,7 @@ import pytest
 
 from rlcore.envs import HallwayEnv, TabularEnv, mdp_from_gymnasium
 from rlcore.mdp import TabularMDP
+from rlcore.schedules import schedule_from_dict
 from rlcore.tabular import (
     ExpectedSarsa,
     Greedy,
@@ -14,7 +15,6 @@ from rlcore.tabular import (
     VisitCount,
     parse_schedule,
 )
-from rlcore.tabular.schedules import schedule_from_dict
 
 LEARNER_CLASSES = [QLearning, Sarsa, ExpectedSarsa]
 

@@ -1,6 +1,6 @@
 import gymnasium as gym
 
-from rlcore.policy_search.comparison import (
+from rlcore.experiments.policy_search_comparison import (
     DiscretizedCartPole,
     cartpole_rows,
     concept_49_tables,

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 
-from rlcore.evaluation.experiment import ExperimentError
-from rlcore.evaluation.experiment_file import parse_experiment
-from rlcore.evaluation.runner import run_experiment
-from rlcore.evaluation.store import ResultsStore
+from rlcore.experiments.experiment_file import parse_experiment
+from rlcore.experiments.runner import run_experiment
+from rlcore.experiments.spec import ExperimentError
+from rlcore.experiments.store import ResultsStore
 
 TINY = """
 [experiment]
@@ -171,8 +171,8 @@ name = "q-learning"
 
 RUNNER = """
 import sys
-from rlcore.evaluation.experiment_file import load_experiment
-from rlcore.evaluation.runner import run_experiment
+from rlcore.experiments.experiment_file import load_experiment
+from rlcore.experiments.runner import run_experiment
 run_experiment(load_experiment(sys.argv[1]), sys.argv[2], backend="process", workers=2,
                progress=False)
 """
@@ -238,8 +238,8 @@ import sys
 # A shell that starts a job in the background sets SIGINT to "ignore" for it, and Python
 # keeps an ignored SIGINT; restore Ctrl-C's usual KeyboardInterrupt for this runner.
 signal.signal(signal.SIGINT, signal.default_int_handler)
-from rlcore.evaluation.experiment_file import load_experiment
-from rlcore.evaluation.runner import run_experiment
+from rlcore.experiments.experiment_file import load_experiment
+from rlcore.experiments.runner import run_experiment
 result = run_experiment(load_experiment(sys.argv[1]), sys.argv[2], backend=sys.argv[3],
                         workers=2, progress=False)
 print("interrupted" if result.interrupted else "complete")

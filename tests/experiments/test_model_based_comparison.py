@@ -1,6 +1,11 @@
 import pytest
 
-from rlcore.model_based.comparison import LEARNERS, PROBLEMS, run_one, sample_efficiency_table
+from rlcore.experiments.model_based_comparison import (
+    LEARNERS,
+    PROBLEMS,
+    run_one,
+    sample_efficiency_table,
+)
 
 
 def test_small_table_runs_and_rmax_finds_the_hallway_goal() -> None:

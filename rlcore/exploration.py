@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from rlcore.tabular.schedules import (
+from rlcore.schedules import (
     Constant,
     Schedule,
     as_schedule,

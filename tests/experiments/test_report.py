@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from matplotlib import image
 
-from rlcore.evaluation.experiment_file import parse_experiment
-from rlcore.evaluation.report import write_report
-from rlcore.evaluation.runner import run_experiment
+from rlcore.experiments.experiment_file import parse_experiment
+from rlcore.experiments.report import write_report
+from rlcore.experiments.runner import run_experiment
 
 GRID = """
 [experiment]

@@ -14,14 +14,14 @@ The format (read with :mod:`tomllib`; no code, no eval)::
     measure = { eval_every = 1000, eval_episodes = 20, exact = true, epsilon = 0.01 }
 
     [[grid.learner]]
-    name = "q-learning"                        # a row of rlcore.evaluation.registry.LEARNERS
+    name = "q-learning"                        # a row of rlcore.experiments.registry.LEARNERS
     learning_rate = [0.1, 0.5]                 # a list sweeps: one cell per value
 
 ``env`` may be one table or an array of tables; a bandit problem is
 ``{ bandit = "bernoulli", means = [0.1, 0.5, 0.9] }`` (or ``"gaussian"`` with ``std``).
 Every error names the file, the key and the bad value. Parsing checks the file's shape, the
 hyperparameters' types and ranges (each config dataclass's own checks) and that labels are
-distinct; :func:`rlcore.evaluation.preflight.check_experiment` then builds every env and
+distinct; :func:`rlcore.experiments.preflight.check_experiment` then builds every env and
 learner once, before anything runs.
 
 >>> text = '''
@@ -35,7 +35,7 @@ learner once, before anything runs.
 ... name = "q-learning"
 ... learning_rate = [0.5, 1.0]
 ... '''
->>> from rlcore.evaluation.experiment import expand_runs
+>>> from rlcore.experiments.spec import expand_runs
 >>> experiment = parse_experiment(text, source="tiny.toml")
 >>> runs = expand_runs(experiment)
 >>> len(runs), runs[0].key
@@ -52,7 +52,8 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
-from rlcore.evaluation.experiment import (
+from rlcore.experiments.registry import LearnerSpec, learner_spec
+from rlcore.experiments.spec import (
     BANDIT_KINDS,
     Budget,
     EnvSpec,
@@ -62,7 +63,6 @@ from rlcore.evaluation.experiment import (
     LearnerEntry,
     Measure,
 )
-from rlcore.evaluation.registry import LearnerSpec, learner_spec
 
 if sys.version_info >= (3, 11):
     import tomllib

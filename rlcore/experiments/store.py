@@ -24,7 +24,7 @@ What the record guarantees:
   the run is ``running``, otherwise :class:`StaleAttemptError` and a rollback. A worker
   orphaned by a killed runner cannot touch a run that was redone since.
 - **One runner per folder**: the runner holds an OS lock on the folder
-  (:func:`rlcore.evaluation.runner.runner_lock`); :class:`StoreLockedError` for a second.
+  (:func:`rlcore.experiments.runner.runner_lock`); :class:`StoreLockedError` for a second.
 - **A corrupt or foreign file is refused**: every SQLite error becomes :class:`StoreError`,
   one line naming the file.
 
@@ -58,7 +58,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, TypeVar, cast
 
-from rlcore.evaluation.export import export_csv, export_tensorboard
+from rlcore.experiments.export import export_csv, export_tensorboard
 
 __all__ = [
     "STORE_NAME",

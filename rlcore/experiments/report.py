@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from rlcore.evaluation.diagnostics import GAP, VALUE_ERROR
-from rlcore.evaluation.figures import (
+from rlcore.experiments.figures import (
     Curve,
     common_grid,
     confidence_interval,
@@ -36,8 +36,8 @@ from rlcore.evaluation.figures import (
     regret_figure,
     value_figure,
 )
-from rlcore.evaluation.runs import EPISODE_RETURN, GREEDY_RETURN, REGRET
-from rlcore.evaluation.store import STORE_NAME, ResultsStore
+from rlcore.experiments.runs import EPISODE_RETURN, GREEDY_RETURN, REGRET
+from rlcore.experiments.store import STORE_NAME, ResultsStore
 
 __all__ = ["Report", "write_report"]
 

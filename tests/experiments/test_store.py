@@ -9,7 +9,7 @@ import sqlite3
 
 import pytest
 
-from rlcore.evaluation.store import (
+from rlcore.experiments.store import (
     ResultsStore,
     export_tensorboard,
     identity_hash,

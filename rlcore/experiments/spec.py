@@ -1,6 +1,6 @@
 """The experiment's data: environments, budgets, measurements, grids and runs.
 
-An experiment file (:mod:`rlcore.evaluation.experiment_file`) becomes an
+An experiment file (:mod:`rlcore.experiments.experiment_file`) becomes an
 :class:`Experiment` of :class:`GridSpec` s; :func:`expand_runs` turns it into
 :class:`RunSpec` s, one per grid cell and seed, each JSON-able for the store and workers.
 :func:`run_identity` is a run's whole resolved configuration, what the store compares when
@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from rlcore import __version__
-from rlcore.evaluation.registry import config_dict, learner_spec
+from rlcore.experiments.registry import config_dict, learner_spec
 from rlcore.seeding import spawn_seeds
 
 __all__ = [

@@ -6,14 +6,13 @@ import dataclasses
 
 import pytest
 
-from rlcore.evaluation.experiment import ExperimentError, RunSpec, expand_runs
-from rlcore.evaluation.experiment_file import (
+from rlcore.experiments.experiment_file import (
     builtin_suite,
     builtin_suite_text,
     load_experiment,
     parse_experiment,
 )
-from rlcore.evaluation.registry import (
+from rlcore.experiments.registry import (
     LEARNERS,
     EpsilonGreedyBanditConfig,
     ExploreThenCommitConfig,
@@ -27,6 +26,7 @@ from rlcore.evaluation.registry import (
     TabularConfig,
     ThompsonConfig,
 )
+from rlcore.experiments.spec import ExperimentError, RunSpec, expand_runs
 from rlcore.seeding import spawn_seeds
 
 GRID = """

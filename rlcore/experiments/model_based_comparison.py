@@ -10,7 +10,7 @@ the chapter's two ways to judge a learner, exactly (:class:`rlcore.evaluation.Ex
   within the budget.
 
 Means come with 95 percent confidence intervals, mean +/- t(0.975, n - 1) s / sqrt(n).
-``python -m rlcore.model_based.comparison`` prints the full table (20 seeds).
+``python -m rlcore.experiments.model_based_comparison`` prints the full table (20 seeds).
 """
 
 from __future__ import annotations

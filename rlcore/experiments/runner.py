@@ -11,14 +11,14 @@ Backends (:data:`BACKENDS`):
 
 One runner per folder: :func:`run_experiment` holds :func:`runner_lock`, an OS lock beside
 the store, from start to end; a second runner is refused with
-:class:`~rlcore.evaluation.store.StoreLockedError` naming the holder.
+:class:`~rlcore.experiments.store.StoreLockedError` naming the holder.
 
-Each run's seed is spawned from the root seed (:func:`~rlcore.evaluation.experiment.expand_runs`),
+Each run's seed is spawned from the root seed (:func:`~rlcore.experiments.spec.expand_runs`),
 so every backend gives the same per-seed results. Re-running an experiment in the same
 folder resumes it, if the folder holds that same experiment: every run's identity (its
-whole resolved configuration, :func:`~rlcore.evaluation.experiment.run_identity`) is
+whole resolved configuration, :func:`~rlcore.experiments.spec.run_identity`) is
 compared with the stored one before anything runs, and a folder holding another experiment
-or other runs of this one is refused (:class:`~rlcore.evaluation.store.StoreMismatchError`,
+or other runs of this one is refused (:class:`~rlcore.experiments.store.StoreMismatchError`,
 naming the first run that differs and what changed). Finished runs are skipped; every
 other run (failed, pending, or left ``running`` by a killed runner or worker) is redone
 from scratch in a new attempt, whose number fences out any older attempt still at work.
@@ -45,16 +45,16 @@ from typing import Any, NamedTuple
 from filelock import FileLock, Timeout
 from tqdm import tqdm
 
-from rlcore.evaluation.experiment import (
+from rlcore.experiments.preflight import MAX_RUNS, check_experiment
+from rlcore.experiments.runs import execute_run
+from rlcore.experiments.spec import (
     Experiment,
     expand_runs,
     identity_changes,
     identity_json,
     run_identity,
 )
-from rlcore.evaluation.preflight import MAX_RUNS, check_experiment
-from rlcore.evaluation.runs import execute_run
-from rlcore.evaluation.store import (
+from rlcore.experiments.store import (
     STORE_NAME,
     ResultsStore,
     StoreLockedError,
@@ -81,9 +81,9 @@ class Task(NamedTuple):
     run: int
     """The run's id."""
     spec: str
-    """The run's JSON (:meth:`~rlcore.evaluation.experiment.RunSpec.to_json`)."""
+    """The run's JSON (:meth:`~rlcore.experiments.spec.RunSpec.to_json`)."""
     attempt: int
-    """The attempt this task is (:meth:`~rlcore.evaluation.store.ResultsStore.reset_run`)."""
+    """The attempt this task is (:meth:`~rlcore.experiments.store.ResultsStore.reset_run`)."""
 
 
 @dataclass(frozen=True)
@@ -120,7 +120,7 @@ def runner_lock(folder: str | Path) -> Iterator[None]:
     """Hold the folder's runner lock (an OS file lock) for the body of the ``with``.
 
     Released on exit, exception or Ctrl-C; the OS releases it when the process is killed.
-    Raises :class:`~rlcore.evaluation.store.StoreLockedError`, naming the folder and the
+    Raises :class:`~rlcore.experiments.store.StoreLockedError`, naming the folder and the
     holder (pid, host, since when), when another process holds it.
     """
     folder = Path(folder)
@@ -228,7 +228,7 @@ def run_experiment(
     """Run (or resume) ``experiment`` with its store in ``folder``; return what happened.
 
     Raises, before anything is written: ExperimentError when the experiment does not pass
-    :func:`~rlcore.evaluation.preflight.check_experiment` (``check=False`` skips it, for a
+    :func:`~rlcore.experiments.preflight.check_experiment` (``check=False`` skips it, for a
     caller that has just run it; ``max_runs=None`` accepts any size), StoreLockedError when
     another runner holds the folder, StoreMismatchError when it holds another experiment or
     other runs of this one, and StoreError when its store is damaged or not an rlcore store.
@@ -290,7 +290,7 @@ def _dispatch(
 
 
 def _execute_task(task: Task) -> str:
-    """:func:`~rlcore.evaluation.runs.execute_run` of one task (what pools and Ray call)."""
+    """:func:`~rlcore.experiments.runs.execute_run` of one task (what pools and Ray call)."""
     return execute_run(task.store, task.run, task.spec, attempt=task.attempt)
 
 

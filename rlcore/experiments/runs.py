@@ -23,10 +23,10 @@ from tqdm import tqdm
 
 from rlcore.envs import action_arrows, grid_shape, make_registered
 from rlcore.evaluation.diagnostics import GAP, POLICY_VALUE, VALUE_ERROR, ExactDiagnostics, model_of
-from rlcore.evaluation.experiment import EnvSpec, RunSpec
 from rlcore.evaluation.monte_carlo import evaluate
-from rlcore.evaluation.registry import learner_spec
-from rlcore.evaluation.store import MetricWriter, ResultsStore, StaleAttemptError
+from rlcore.experiments.registry import learner_spec
+from rlcore.experiments.spec import EnvSpec, RunSpec
+from rlcore.experiments.store import MetricWriter, ResultsStore, StaleAttemptError
 from rlcore.mdp import TabularMDP
 from rlcore.seeding import spawn_seeds
 
@@ -81,7 +81,7 @@ def execute_run(
     """Run one run and record it in the store at ``store_path``; return its final status.
 
     ``attempt`` is the run's current attempt (the runner's
-    :meth:`~rlcore.evaluation.store.ResultsStore.reset_run`; None opens one here). The run's
+    :meth:`~rlcore.experiments.store.ResultsStore.reset_run`; None opens one here). The run's
     rows and its ``finished`` status commit together at the end; an attempt found stale
     (the run was redone since) writes nothing and returns ``"stale"``. Exceptions mark the
     run failed (with the error, its rows dropped) and are not re-raised, except

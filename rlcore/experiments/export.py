@@ -1,6 +1,6 @@
 """Results out of the store: CSV files, Stable-Baselines3 monitor files, TensorBoard events.
 
-Only finished runs have metric rows (:mod:`rlcore.evaluation.store`), so an export taken
+Only finished runs have metric rows (:mod:`rlcore.experiments.store`), so an export taken
 while a runner is at work holds whole runs only.
 """
 
@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from rlcore.evaluation.store import ResultsStore
+    from rlcore.experiments.store import ResultsStore
 
 __all__ = ["export_csv", "export_tensorboard"]
 

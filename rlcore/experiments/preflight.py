@@ -1,6 +1,6 @@
 """The whole experiment checked before anything runs: envs, learners, size, backend, folder.
 
-Parsing (:mod:`rlcore.evaluation.experiment_file`) checks a file's shape and each
+Parsing (:mod:`rlcore.experiments.experiment_file`) checks a file's shape and each
 hyperparameter's range. :func:`check_experiment` then does what a run would do first, once
 per cell instead of once per seed: it makes every env of every grid with its kwargs
 (through Gymnasium's registry only: :func:`rlcore.envs.make_registered`), builds every
@@ -11,7 +11,7 @@ backend (Ray importable for ``"ray"``) and the output folder (creatable, writabl
 writes nothing itself. Every problem is one :class:`ExperimentError` line naming the file,
 the grid, the key and the value.
 
->>> from rlcore.evaluation.experiment_file import parse_experiment
+>>> from rlcore.experiments.experiment_file import parse_experiment
 >>> text = '''
 ... [[grid]]
 ... name = "lake"
@@ -41,7 +41,9 @@ from pathlib import Path
 from typing import Any
 
 from rlcore.envs import check_env_kwargs, make_registered, registered_spec
-from rlcore.evaluation.experiment import (
+from rlcore.experiments.registry import LearnerSpec, learner_spec
+from rlcore.experiments.runs import known_model, make_environment
+from rlcore.experiments.spec import (
     Budget,
     EnvSpec,
     Experiment,
@@ -49,8 +51,6 @@ from rlcore.evaluation.experiment import (
     GridSpec,
     LearnerEntry,
 )
-from rlcore.evaluation.registry import LearnerSpec, learner_spec
-from rlcore.evaluation.runs import known_model, make_environment
 
 __all__ = [
     "MAX_RUNS",
@@ -130,7 +130,7 @@ def _plural(count: int, noun: str) -> str:
 # -- backend and output folder -------------------------------------------------------------
 def check_backend(backend: str) -> None:
     """Refuse an unknown backend, or ``"ray"`` when Ray is not installed."""
-    from rlcore.evaluation.runner import BACKENDS  # here: the runner imports this module
+    from rlcore.experiments.runner import BACKENDS  # here: the runner imports this module
 
     if backend not in BACKENDS:
         raise ExperimentError(f"backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
