@@ -21,6 +21,7 @@ from typing import Any
 
 __all__ = [
     "SCHEDULES",
+    "SCHEDULE_TYPES",
     "Constant",
     "Exponential",
     "Linear",
@@ -29,6 +30,7 @@ __all__ = [
     "as_schedule",
     "parse_schedule",
     "schedule_from_dict",
+    "schedule_text",
     "schedule_to_dict",
 ]
 
@@ -135,6 +137,8 @@ class VisitCount:
 
 
 Schedule = Constant | Linear | Exponential | VisitCount
+#: The schedule classes (``isinstance(value, SCHEDULE_TYPES)``).
+SCHEDULE_TYPES = (Constant, Linear, Exponential, VisitCount)
 
 #: Name -> schedule class: the one table used by saving, the CLI and experiment files.
 SCHEDULES: dict[str, Any] = {
@@ -147,7 +151,7 @@ SCHEDULES: dict[str, Any] = {
 
 def as_schedule(value: Any, name: str, low: float, high: float) -> Schedule:
     """Return ``value`` as a schedule whose values all lie in [low, high], or raise."""
-    if isinstance(value, (Constant, Linear, Exponential, VisitCount)):
+    if isinstance(value, SCHEDULE_TYPES):
         schedule = value
     elif isinstance(value, (int, float)) and not isinstance(value, bool):
         schedule = Constant(float(value))
@@ -172,6 +176,26 @@ def schedule_from_dict(description: dict[str, Any]) -> Schedule:
     if kind not in SCHEDULES:
         raise ValueError(f"unknown schedule {kind!r}; known: {', '.join(SCHEDULES)}")
     return SCHEDULES[kind](**fields)
+
+
+def schedule_text(schedule: Schedule) -> str:
+    """The text :func:`parse_schedule` reads back as ``schedule`` (numbers written exactly).
+
+    >>> schedule_text(Linear(1.0, 0.05, 10000))
+    'linear:1.0,0.05,10000'
+    >>> parse_schedule(schedule_text(VisitCount(0.8))) == VisitCount(0.8)
+    True
+    """
+    if isinstance(schedule, Constant):
+        return repr(float(schedule.value))
+    if isinstance(schedule, Linear):
+        return f"linear:{float(schedule.start)!r},{float(schedule.end)!r},{schedule.duration}"
+    if isinstance(schedule, Exponential):
+        return (f"exponential:{float(schedule.start)!r},{float(schedule.rate)!r},"
+                f"{float(schedule.minimum)!r}")
+    if isinstance(schedule, VisitCount):
+        return f"visit_count:{float(schedule.power)!r}"
+    raise ValueError(f"not a schedule: {schedule!r}")
 
 
 def parse_schedule(text: str) -> Schedule:

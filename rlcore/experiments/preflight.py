@@ -44,6 +44,7 @@ from rlcore.envs import check_env_kwargs, make_registered, registered_spec
 from rlcore.experiments.registry import LearnerSpec, learner_spec
 from rlcore.experiments.runs import known_model, make_environment
 from rlcore.experiments.spec import (
+    BACKENDS,
     Budget,
     EnvSpec,
     Experiment,
@@ -130,8 +131,6 @@ def _plural(count: int, noun: str) -> str:
 # -- backend and output folder -------------------------------------------------------------
 def check_backend(backend: str) -> None:
     """Refuse an unknown backend, or ``"ray"`` when Ray is not installed."""
-    from rlcore.experiments.runner import BACKENDS  # here: the runner imports this module
-
     if backend not in BACKENDS:
         raise ExperimentError(f"backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
     if backend == "ray" and not _installed("ray"):

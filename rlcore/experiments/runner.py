@@ -48,6 +48,7 @@ from tqdm import tqdm
 from rlcore.experiments.preflight import MAX_RUNS, check_experiment
 from rlcore.experiments.runs import execute_run
 from rlcore.experiments.spec import (
+    BACKENDS,
     Experiment,
     expand_runs,
     identity_changes,
@@ -64,7 +65,6 @@ from rlcore.experiments.store import (
 
 __all__ = ["BACKENDS", "PARENT_POLL_SECONDS", "ExperimentResult", "run_experiment", "runner_lock"]
 
-BACKENDS = ("serial", "process", "ray")
 LOCK_NAME = STORE_NAME + ".lock"
 """The runner's lock file, beside the store (it stays empty: some locks truncate it)."""
 HOLDER_NAME = STORE_NAME + ".holder"

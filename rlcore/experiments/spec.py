@@ -20,6 +20,7 @@ from rlcore.experiments.registry import config_dict, learner_spec
 from rlcore.seeding import spawn_seeds
 
 __all__ = [
+    "BACKENDS",
     "BANDIT_KINDS",
     "Budget",
     "EnvSpec",
@@ -36,6 +37,8 @@ __all__ = [
 ]
 
 BANDIT_KINDS = ("bernoulli", "gaussian")
+#: Where runs execute: this process, local worker processes, or Ray (see the runner).
+BACKENDS = ("serial", "process", "ray")
 
 
 class ExperimentError(ValueError):
