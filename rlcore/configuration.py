@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import ast
 import dataclasses
-import functools
 import inspect
 import itertools
 import textwrap
@@ -73,9 +72,18 @@ class FieldInfo:
     """The allowed values of a ``choice``."""
 
 
-@functools.cache
+_DOCS: dict[type[Any], dict[str, str]] = {}
+_FIELDS: dict[type[Any], tuple[FieldInfo, ...]] = {}
+
+
 def field_docs(cls: type[Any]) -> dict[str, str]:
     """Each field's docstring: the string literal right below it in the class body."""
+    if cls not in _DOCS:
+        _DOCS[cls] = _read_docs(cls)
+    return _DOCS[cls]
+
+
+def _read_docs(cls: type[Any]) -> dict[str, str]:
     try:
         source = textwrap.dedent(inspect.getsource(cls))
     except (OSError, TypeError):  # no source (a frozen app): no help texts
@@ -119,9 +127,14 @@ def _kind(annotation: Any) -> tuple[Kind, bool, tuple[str, ...]]:
     raise TypeError(f"unsupported configuration type {annotation!r}")
 
 
-@functools.cache
 def describe(cls: type[Any]) -> tuple[FieldInfo, ...]:
     """Every setting of configuration class ``cls``, in declaration order."""
+    if cls not in _FIELDS:
+        _FIELDS[cls] = _describe(cls)
+    return _FIELDS[cls]
+
+
+def _describe(cls: type[Any]) -> tuple[FieldInfo, ...]:
     hints = typing.get_type_hints(cls)
     docs = field_docs(cls)
     described = []

@@ -159,7 +159,8 @@ def as_schedule(value: Any, name: str, low: float, high: float) -> Schedule:
         raise ValueError(f"{name} must be a number or a schedule; got {value!r}")
     smallest, largest = schedule.bounds()
     if smallest < low or largest > high:
-        raise ValueError(f"{name} must stay in [{low:g}, {high:g}]; got {value!r}")
+        shown = schedule_text(value) if isinstance(value, SCHEDULE_TYPES) else value
+        raise ValueError(f"{name} must stay in [{low:g}, {high:g}]; got {shown!r}")
     return schedule
 
 

@@ -12,6 +12,17 @@ True
 
 from rlcore.bandits.action_values import EpsilonGreedy, ExploreThenCommit, Softmax
 from rlcore.bandits.bounds import bernoulli_kl, kl_ucb_index, kl_ucb_indices, lai_robbins_bound
+from rlcore.bandits.config import (
+    EpsilonGreedyConfig,
+    ExploreThenCommitConfig,
+    GaussianThompsonSamplingConfig,
+    KLUCBConfig,
+    LinearThompsonSamplingConfig,
+    LinUCBConfig,
+    SoftmaxConfig,
+    ThompsonSamplingConfig,
+    UCB1Config,
+)
 from rlcore.bandits.contextual import LinearThompsonSampling, LinUCB, PerContext
 from rlcore.bandits.runner import (
     BanditResult,
@@ -29,13 +40,22 @@ __all__ = [
     "BanditResult",
     "BatchedBanditResult",
     "EpsilonGreedy",
+    "EpsilonGreedyConfig",
     "ExploreThenCommit",
+    "ExploreThenCommitConfig",
     "GaussianThompsonSampling",
+    "GaussianThompsonSamplingConfig",
+    "KLUCBConfig",
     "LinUCB",
+    "LinUCBConfig",
     "LinearThompsonSampling",
+    "LinearThompsonSamplingConfig",
     "PerContext",
     "Softmax",
+    "SoftmaxConfig",
     "ThompsonSampling",
+    "ThompsonSamplingConfig",
+    "UCB1Config",
     "bernoulli_kl",
     "kl_ucb_index",
     "kl_ucb_indices",

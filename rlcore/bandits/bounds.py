@@ -24,6 +24,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rlcore.validation import check_integer
+
 __all__ = [
     "bernoulli_kl",
     "kl_ucb_index",
@@ -122,9 +124,9 @@ def lai_robbins_bound(means: ArrayLike, horizon: int) -> float:
     """Return the Lai-Robbins asymptotic lower bound on regret for Bernoulli arms at ``horizon``.
 
     ``log(horizon) * sum_a (mu* - mu_a) / kl(mu_a, mu*)`` over the suboptimal arms
-    (Lai and Robbins, 1985). It is 0 when every arm is optimal and infinite if the best
-    mean is 1 and another arm's is below it (no consistent policy has bounded regret then
-    only because kl(mu_a, 1) is infinite; the bound degenerates to 0 in that case).
+    (Lai and Robbins, 1985). It is 0 when every arm is optimal. When the best mean is 1,
+    kl(mu_a, 1) is infinite and the bound is 0 in the limit; here ``mu*`` is clipped to
+    ``1 - 1e-15`` inside kl, so the value returned is small but positive.
     """
     array = np.asarray(means, dtype=float)
     if array.ndim != 1 or array.size == 0:
@@ -133,8 +135,7 @@ def lai_robbins_bound(means: ArrayLike, horizon: int) -> float:
     if outside.size:
         arm = int(outside[0])
         raise ValueError(f"means[{arm}] must be in [0, 1]; got {array[arm]}")
-    if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
-        raise ValueError(f"horizon must be a positive integer; got {horizon!r}")
+    check_integer(horizon, "horizon", minimum=1)
     best = float(array.max())
     total = 0.0
     for mean in array.tolist():

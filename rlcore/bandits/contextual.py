@@ -11,25 +11,20 @@
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Callable, Hashable
-from typing import Any, Protocol
+from typing import Any, ClassVar
 
 import numpy as np
 
+from rlcore.bandits.config import LinearThompsonSamplingConfig, LinUCBConfig
 from rlcore.bandits.persistence import SavableAgent, check_restored_arrays
-from rlcore.bandits.validation import check_arm, check_integer, check_num_arms, check_positive
+from rlcore.protocols import BanditAgent
 from rlcore.saving import load_file, save_file
 from rlcore.seeding import generator_from_state, generator_state, make_rng
+from rlcore.validation import check_integer
 
 __all__ = ["LinUCB", "LinearThompsonSampling", "PerContext"]
-
-
-class _Agent(Protocol):
-    def select(self, context: Any = None) -> int: ...
-
-    def update(self, arm: int, reward: float, context: Any = None) -> None: ...
 
 
 class PerContext:
@@ -41,13 +36,13 @@ class PerContext:
     ``update(arm, reward, context)`` go to that context's agent.
     """
 
-    def __init__(self, agent_factory: Callable[[Any], _Agent]) -> None:
+    def __init__(self, agent_factory: Callable[[Any], BanditAgent]) -> None:
         if not callable(agent_factory):
             raise ValueError(f"agent_factory must be callable; got {agent_factory!r}")
         self.agent_factory = agent_factory
-        self.agents: dict[Hashable, _Agent] = {}
+        self.agents: dict[Hashable, BanditAgent] = {}
 
-    def agent_for(self, context: Hashable) -> _Agent:
+    def agent_for(self, context: Hashable) -> BanditAgent:
         """Return the agent of ``context``, building it on first sight."""
         if context is None:
             raise ValueError("PerContext needs a context for every select and update; got None")
@@ -73,14 +68,14 @@ class PerContext:
         for index, (context, agent) in enumerate(self.agents.items()):
             if not isinstance(agent, SavableAgent) or not isinstance(context, (int, str)):
                 raise TypeError(f"cannot save context {context!r}'s agent {agent!r}")
-            agent_arrays, state = agent._state()
+            agent_arrays, state = agent.state()
             arrays.update({f"{index}/{name}": value for name, value in agent_arrays.items()})
             contexts.append({"context": context, "agent": type(agent).__name__, "state": state})
         save_file(path, arrays, learner="PerContext", config={}, state={"contexts": contexts})
 
     @classmethod
     def load(
-        cls, path: str | os.PathLike[str], agent_factory: Callable[[Any], _Agent]
+        cls, path: str | os.PathLike[str], agent_factory: Callable[[Any], BanditAgent]
     ) -> PerContext:
         """Load what :meth:`save` wrote, rebuilding each context's agent with ``agent_factory``.
 
@@ -101,8 +96,8 @@ class PerContext:
                         f"makes a {type(agent).__name__}"
                     )
                 prefix = f"{index}/"
-                check_restored_arrays(saved, agent._state()[0], prefix)
-                agent._restore(saved.arrays_under(prefix), entry["state"])
+                check_restored_arrays(saved, agent.state()[0], prefix)
+                agent.restore(saved.arrays_under(prefix), entry["state"])
         return per_context
 
 
@@ -111,14 +106,14 @@ class _LinearModel(SavableAgent):
 
     sizing_axes = (("dimension", 1),)
 
-    def __init__(self, num_arms: int, dimension: int, regularization: float, seed: int) -> None:
-        self.num_arms = check_num_arms(num_arms)
-        self.dimension = check_integer("dimension", dimension)
-        self.regularization = check_positive("regularization", regularization)
-        self.seed = seed
-        self.rng = make_rng(seed)
+    def __init__(
+        self, num_arms: int, dimension: int, seed: int, config: Any, settings: dict[str, Any]
+    ) -> None:
+        super().__init__(num_arms, seed=seed, config=config, settings=settings)
+        self.dimension = check_integer(dimension, "dimension", minimum=1)
+        self.rng = make_rng(self.seed)
         self.arm_order = self.rng.permutation(self.num_arms)
-        identity = np.eye(self.dimension) / self.regularization
+        identity = np.eye(self.dimension) / self.config.regularization
         self.inverse_covariances = np.repeat(identity[None], self.num_arms, axis=0)
         self.reward_vectors = np.zeros((self.num_arms, self.dimension))
         self.theta = np.zeros((self.num_arms, self.dimension))
@@ -142,7 +137,7 @@ class _LinearModel(SavableAgent):
 
     def update(self, arm: int, reward: float, context: Any = None) -> None:
         """Add (x, reward) to ``arm``'s regression (Sherman-Morrison update of A_a^-1)."""
-        check_arm(arm, self.num_arms)
+        check_integer(arm, "arm", 0, self.num_arms - 1)
         features = self._features(context)
         inverse = self.inverse_covariances[arm]
         projected = inverse @ features
@@ -150,14 +145,16 @@ class _LinearModel(SavableAgent):
         self.reward_vectors[arm] += reward * features
         self.theta[arm] = inverse @ self.reward_vectors[arm]
 
-    def _state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    def state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """The regressions, the priority order and the generator's state."""
         arrays = {
             "inverse_covariances": self.inverse_covariances, "reward_vectors": self.reward_vectors,
             "theta": self.theta, "arm_order": self.arm_order,
         }
         return arrays, {"rng": generator_state(self.rng)}
 
-    def _restore(self, arrays: dict[str, np.ndarray], metadata: dict[str, Any]) -> None:
+    def restore(self, arrays: dict[str, np.ndarray], metadata: dict[str, Any]) -> None:
+        """Put back what :meth:`state` gave."""
         for name in ("inverse_covariances", "reward_vectors", "theta", "arm_order"):
             setattr(self, name, arrays[name].copy())
         self.rng = generator_from_state(metadata["rng"])
@@ -167,49 +164,64 @@ class LinUCB(_LinearModel):
     """LinUCB (disjoint model): pull argmax_a theta_a . x + alpha sqrt(x^T A_a^-1 x).
 
     ``context`` is the feature vector x, shape (d,). Ties go to a random priority order
-    drawn from ``seed``. Reference: Li, Chu, Langford and Schapire, "A contextual-bandit
-    approach to personalized news article recommendation", WWW 2010, algorithm 1.
+    drawn from ``seed``. Settings and their defaults: :class:`~rlcore.bandits.LinUCBConfig`
+    (``alpha`` may also be given as the third positional argument). Reference: Li, Chu,
+    Langford and Schapire, "A contextual-bandit approach to personalized news article
+    recommendation", WWW 2010, algorithm 1.
     """
 
+    config_class: ClassVar[type[Any]] = LinUCBConfig
+    config: LinUCBConfig
+
     def __init__(
-        self, num_arms: int, dimension: int, alpha: float = 1.0, *,
-        regularization: float = 1.0, seed: int = 0,
+        self,
+        num_arms: int,
+        dimension: int,
+        alpha: float | None = None,
+        *,
+        seed: int = 0,
+        config: LinUCBConfig | None = None,
+        **settings: Any,
     ) -> None:
-        super().__init__(num_arms, dimension, regularization, seed)
-        if not (math.isfinite(alpha) and alpha >= 0):
-            raise ValueError(f"alpha must be non-negative and finite; got {alpha!r}")
-        self.alpha = float(alpha)
+        if alpha is not None:
+            settings["alpha"] = alpha
+        super().__init__(num_arms, dimension, seed, config, settings)
 
     def select(self, context: Any = None) -> int:
         """Return the arm with the highest upper confidence bound for feature vector ``context``."""
         means, widths = self._means_and_widths(self._features(context))
-        return self._best(means + self.alpha * widths)
-
-    def _config(self) -> dict[str, Any]:
-        return {"num_arms": self.num_arms, "dimension": self.dimension, "alpha": self.alpha,
-                "regularization": self.regularization, "seed": self.seed}
+        return self._best(means + self.config.alpha * widths)
 
 
 class LinearThompsonSampling(_LinearModel):
     """Linear Thompson sampling: theta~_a ~ N(theta_a, v^2 A_a^-1), pull argmax_a theta~_a . x.
 
     With a separate model per arm, theta~_a . x ~ N(theta_a . x, v^2 x^T A_a^-1 x), which is
-    what is drawn. Reference: Agrawal and Goyal, "Thompson sampling for contextual bandits
-    with linear payoffs", ICML 2013.
+    what is drawn. Settings and their defaults:
+    :class:`~rlcore.bandits.LinearThompsonSamplingConfig` (``scale`` v may also be given as
+    the third positional argument). Reference: Agrawal and Goyal, "Thompson sampling for
+    contextual bandits with linear payoffs", ICML 2013.
     """
 
+    config_class: ClassVar[type[Any]] = LinearThompsonSamplingConfig
+    config: LinearThompsonSamplingConfig
+
     def __init__(
-        self, num_arms: int, dimension: int, scale: float = 0.1, *,
-        regularization: float = 1.0, seed: int = 0,
+        self,
+        num_arms: int,
+        dimension: int,
+        scale: float | None = None,
+        *,
+        seed: int = 0,
+        config: LinearThompsonSamplingConfig | None = None,
+        **settings: Any,
     ) -> None:
-        super().__init__(num_arms, dimension, regularization, seed)
-        self.scale = check_positive("scale", scale)
+        if scale is not None:
+            settings["scale"] = scale
+        super().__init__(num_arms, dimension, seed, config, settings)
 
     def select(self, context: Any = None) -> int:
         """Return the arm with the highest sampled reward for feature vector ``context``."""
         means, widths = self._means_and_widths(self._features(context))
-        return self._best(means + self.scale * widths * self.rng.standard_normal(self.num_arms))
-
-    def _config(self) -> dict[str, Any]:
-        return {"num_arms": self.num_arms, "dimension": self.dimension, "scale": self.scale,
-                "regularization": self.regularization, "seed": self.seed}
+        noise = self.rng.standard_normal(self.num_arms)
+        return self._best(means + self.config.scale * widths * noise)

@@ -18,12 +18,13 @@ from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from multiprocessing import get_context
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
-from rlcore.bandits.validation import check_integer
+from rlcore.protocols import BanditAgent
 from rlcore.seeding import make_rng, spawn_seeds
+from rlcore.validation import check_integer
 
 __all__ = [
     "BanditResult",
@@ -33,16 +34,6 @@ __all__ = [
     "run_bandit",
     "run_bandit_batch",
 ]
-
-
-class BanditAgent(Protocol):
-    """What the runner needs from an agent."""
-
-    def select(self, context: Any = None) -> int:
-        """Return the arm to pull."""
-
-    def update(self, arm: int, reward: float, context: Any = None) -> None:
-        """Learn from one round."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,7 +93,7 @@ def run_bandit(env: Any, agent: BanditAgent, horizon: int, *, seed: int = 0) -> 
     it was built with. Contextual environments (those with ``draw_context``) pass each
     round's context to ``select`` and ``update``.
     """
-    horizon = check_integer("horizon", horizon, minimum=0)
+    horizon = check_integer(horizon, "horizon", minimum=0)
     check_same_arms(env, agent)
     env.reseed(seed)
     if hasattr(env, "draw_context"):
@@ -137,7 +128,7 @@ def _run_contextual(env: Any, agent: BanditAgent, horizon: int) -> BanditResult:
 
 def _record_rounds(horizon: int, record_every: int | None) -> np.ndarray:
     every = record_every if record_every is not None else max(1, horizon // 1000)
-    every = check_integer("record_every", every)
+    every = check_integer(every, "record_every", minimum=1)
     return np.unique(np.append(np.arange(every, horizon + 1, every), horizon)).astype(np.int64)
 
 
@@ -186,10 +177,10 @@ def run_bandit_batch(
     never on ``workers``. Regret is recorded every ``record_every`` rounds (default:
     ``horizon // 1000``) and after the last.
     """
-    horizon = check_integer("horizon", horizon)
-    num_seeds = check_integer("num_seeds", num_seeds)
-    block_size = check_integer("block_size", block_size)
-    workers = check_integer("workers", workers)
+    horizon = check_integer(horizon, "horizon", minimum=1)
+    num_seeds = check_integer(num_seeds, "num_seeds", minimum=1)
+    block_size = check_integer(block_size, "block_size", minimum=1)
+    workers = check_integer(workers, "workers", minimum=1)
     check_same_arms(env, agent)
     if not hasattr(agent, "batched"):
         raise TypeError(f"{type(agent).__name__} has no batched form; use run_bandit per seed")

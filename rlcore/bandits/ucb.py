@@ -13,16 +13,17 @@ True
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from rlcore.bandits.batched import BatchedKLUCB, BatchedUCB1
 from rlcore.bandits.bounds import kl_ucb_index
+from rlcore.bandits.config import KLUCBConfig, UCB1Config
 from rlcore.bandits.estimates import ArmEstimates, tie_break_order
 from rlcore.bandits.persistence import SavableAgent
-from rlcore.bandits.validation import check_arm, check_non_negative, check_num_arms
 from rlcore.seeding import make_rng
+from rlcore.validation import check_integer
 
 __all__ = ["KLUCB", "UCB1", "ucb1_index"]
 
@@ -39,10 +40,9 @@ def ucb1_index(mean: float, count: int, total: int) -> float:
 class _IndexAgent(SavableAgent):
     """Shared parts of the index policies: estimates, priority order, save and load."""
 
-    def __init__(self, num_arms: int, seed: int) -> None:
-        self.num_arms = check_num_arms(num_arms)
-        self.seed = seed
-        self.arm_order = tie_break_order(self.num_arms, make_rng(seed))
+    def __init__(self, num_arms: int, seed: int, config: Any, settings: dict[str, Any]) -> None:
+        super().__init__(num_arms, seed=seed, config=config, settings=settings)
+        self.arm_order = tie_break_order(self.num_arms, make_rng(self.seed))
         self.estimates = ArmEstimates(self.num_arms)
 
     def _untried_arm(self) -> int | None:
@@ -58,14 +58,16 @@ class _IndexAgent(SavableAgent):
     def update(self, arm: int, reward: float, context: object = None) -> None:
         """Fold ``reward`` from ``arm`` into its count and sample average."""
         if not 0 <= arm < self.num_arms:
-            check_arm(arm, self.num_arms)
+            check_integer(arm, "arm", 0, self.num_arms - 1)
         self.estimates.update(arm, reward)
 
-    def _state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    def state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """The counts, values and priority order (nothing random after construction)."""
         arrays = {**self.estimates.arrays(), "arm_order": np.array(self.arm_order, np.int64)}
         return arrays, {}
 
-    def _restore(self, arrays: dict[str, np.ndarray], metadata: dict[str, Any]) -> None:
+    def restore(self, arrays: dict[str, np.ndarray], metadata: dict[str, Any]) -> None:
+        """Put back what :meth:`state` gave."""
         self.estimates.restore(arrays)
         self.arm_order = [int(arm) for arm in arrays["arm_order"]]
 
@@ -73,12 +75,18 @@ class _IndexAgent(SavableAgent):
 class UCB1(_IndexAgent):
     """UCB1: pull argmax_a Q(a) + sqrt(2 ln t / n_a).
 
-    Reference: Auer, Cesa-Bianchi and Fischer, "Finite-time analysis of the multiarmed
-    bandit problem", Machine Learning 47 (2002).
+    It has no setting (:class:`~rlcore.bandits.UCB1Config` is empty). Reference: Auer,
+    Cesa-Bianchi and Fischer, "Finite-time analysis of the multiarmed bandit problem",
+    Machine Learning 47 (2002).
     """
 
-    def __init__(self, num_arms: int, *, seed: int = 0) -> None:
-        super().__init__(num_arms, seed)
+    config_class: ClassVar[type[Any]] = UCB1Config
+    config: UCB1Config
+
+    def __init__(
+        self, num_arms: int, *, seed: int = 0, config: UCB1Config | None = None, **settings: Any
+    ) -> None:
+        super().__init__(num_arms, seed, config, settings)
         self._inverse_root_counts = [0.0] * self.num_arms
 
     def select(self, context: object = None) -> int:
@@ -106,11 +114,9 @@ class UCB1(_IndexAgent):
         """Return a fresh copy of this agent for ``num_seeds`` seeds at once, as arrays."""
         return BatchedUCB1(self.num_arms, num_seeds, rng)
 
-    def _config(self) -> dict[str, Any]:
-        return {"num_arms": self.num_arms, "seed": self.seed}
-
-    def _restore(self, arrays: dict[str, np.ndarray], metadata: dict[str, Any]) -> None:
-        super()._restore(arrays, metadata)
+    def restore(self, arrays: dict[str, np.ndarray], metadata: dict[str, Any]) -> None:
+        """Put back what :meth:`state` gave, and the confidence widths."""
+        super().restore(arrays, metadata)
         counts = self.estimates.counts
         self._inverse_root_counts = [1.0 / math.sqrt(n) if n else 0.0 for n in counts]
 
@@ -122,18 +128,22 @@ class KLUCB(_IndexAgent):
 
     ``u_a = max{q in [Q(a), 1] : n_a kl(Q(a), q) <= log t + c log log t}``,
 
-    with ``kl`` the Bernoulli divergence and ``c = exploration`` (0 by default, as
-    recommended for practice). Each arm's index is concave and increasing in the level, so
-    its index from an earlier round plus the tangent there bounds it from above; only arms
-    whose bound beats the best index found so far are recomputed (exactly, by Newton's
-    method started from that bound), which is about one arm per round.
+    with ``kl`` the Bernoulli divergence and ``c`` = ``exploration`` (settings and their
+    defaults: :class:`~rlcore.bandits.KLUCBConfig`). Each arm's index is concave and
+    increasing in the level, so its index from an earlier round plus the tangent there bounds
+    it from above; only arms whose bound beats the best index found so far are recomputed
+    (exactly, by Newton's method started from that bound), which is about one arm per round.
     Reference: Garivier and Cappé,
     "The KL-UCB algorithm for bounded stochastic bandits and beyond", COLT 2011.
     """
 
-    def __init__(self, num_arms: int, *, exploration: float = 0.0, seed: int = 0) -> None:
-        super().__init__(num_arms, seed)
-        self.exploration = check_non_negative("exploration", exploration)
+    config_class: ClassVar[type[Any]] = KLUCBConfig
+    config: KLUCBConfig
+
+    def __init__(
+        self, num_arms: int, *, seed: int = 0, config: KLUCBConfig | None = None, **settings: Any
+    ) -> None:
+        super().__init__(num_arms, seed, config, settings)
         self._forget_indices()
 
     def _forget_indices(self) -> None:
@@ -151,8 +161,9 @@ class KLUCB(_IndexAgent):
         """Return the confidence level ``log t + c log log t`` for this round."""
         total = self.estimates.total
         level = math.log(total)
-        if self.exploration and total > math.e:
-            level += self.exploration * math.log(math.log(total))
+        exploration = self.config.exploration
+        if exploration and total > math.e:
+            level += exploration * math.log(math.log(total))
         return level
 
     def _index(self, arm: int, level: float, start: float) -> float:
@@ -192,13 +203,11 @@ class KLUCB(_IndexAgent):
         super().update(arm, reward)
         self._cached_indices[arm] = math.inf
 
-    def _restore(self, arrays: dict[str, np.ndarray], metadata: dict[str, Any]) -> None:
-        super()._restore(arrays, metadata)
+    def restore(self, arrays: dict[str, np.ndarray], metadata: dict[str, Any]) -> None:
+        """Put back what :meth:`state` gave; the cached indices are recomputed."""
+        super().restore(arrays, metadata)
         self._forget_indices()
 
     def batched(self, num_seeds: int, rng: np.random.Generator) -> BatchedKLUCB:
         """Return a fresh copy of this agent for ``num_seeds`` seeds at once, as arrays."""
-        return BatchedKLUCB(self.num_arms, num_seeds, rng, self.exploration)
-
-    def _config(self) -> dict[str, Any]:
-        return {"num_arms": self.num_arms, "exploration": self.exploration, "seed": self.seed}
+        return BatchedKLUCB(self.num_arms, num_seeds, rng, self.config.exploration)

@@ -11,22 +11,14 @@ import numpy as np
 from rlcore.cli.environments import env_model, format_policy, make_env, parse_env_kwargs
 from rlcore.evaluation import evaluate as monte_carlo
 from rlcore.evaluation import optimality_gap
+from rlcore.experiments.registry import LEARNERS
 from rlcore.saving import load_file
 
 __all__ = ["SAVED_LEARNERS", "evaluate", "load_learner", "print_evaluation"]
 
-#: Saved class name -> "module:Class" that loads it (the name is in the file's metadata).
+#: Saved class name -> "module:Class" that loads it: the registry's learners of an MDP.
 SAVED_LEARNERS: dict[str, str] = {
-    "QLearning": "rlcore.tabular:QLearning",
-    "Sarsa": "rlcore.tabular:Sarsa",
-    "ExpectedSarsa": "rlcore.tabular:ExpectedSarsa",
-    "ModelBasedAgent": "rlcore.model_based:ModelBasedAgent",
-    "DynaQ": "rlcore.model_based:DynaQ",
-    "PrioritizedSweeping": "rlcore.model_based:PrioritizedSweeping",
-    "FiniteDifference": "rlcore.policy_search:FiniteDifference",
-    "Reinforce": "rlcore.policy_search:Reinforce",
-    "DQN": "rlcore.deep:DQN",
-    "FittedQ": "rlcore.deep:FittedQ",
+    row.class_name: row.learner for row in LEARNERS.values() if row.kind == "mdp"
 }
 
 

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import click
 
+from rlcore.cli.settings import default_text
+from rlcore.configuration import describe
 from rlcore.experiments.experiment_file import (
     builtin_suite_text,
     parse_experiment,
@@ -27,6 +29,7 @@ from rlcore.experiments.registry import LEARNERS
 from rlcore.experiments.runner import BACKENDS, ExperimentResult, run_experiment
 from rlcore.experiments.spec import Experiment, ExperimentError
 from rlcore.experiments.store import ResultsStore
+from rlcore.experiments.threads import use_torch_threads
 
 __all__ = ["experiment"]
 
@@ -67,9 +70,21 @@ def _report_failures(result: ExperimentResult, folder: Path) -> None:
     )
 
 
+def _has_deep_learners(spec: Experiment) -> bool:
+    return any(
+        LEARNERS[entry.name].extra == "deep" for grid in spec.grids for entry in grid.learners
+    )
+
+
 def _list_learners() -> None:
+    """Each learner's name, kind and summary, then its settings and their defaults."""
     for name, row in LEARNERS.items():
         click.echo(f"{name:22s} {row.kind:7s} {row.summary}")
+        settings = [
+            f"{info.name}={default_text(info.default)}" for info in describe(row.config_type)
+        ]
+        if settings:
+            click.echo("    " + ", ".join(settings))
 
 
 def _summarise(result: ExperimentResult) -> None:
@@ -119,6 +134,13 @@ def _summarise(result: ExperimentResult) -> None:
     is_flag=True,
     help=f"Accept more than {MAX_RUNS:,} runs (cells x seeds).",
 )
+@click.option(
+    "--threads",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Torch threads per run for deep learners (default 1 per worker, unless "
+    "OMP_NUM_THREADS or RLCORE_TORCH_THREADS is set).",
+)
 @click.option("--list-learners", is_flag=True, help="List the learner names a file may use.")
 def experiment(
     file: Path | None,
@@ -130,6 +152,7 @@ def experiment(
     progress: bool,
     dry_run: bool,
     allow_large: bool,
+    threads: int | None,
     list_learners: bool,
 ) -> None:
     """Run the grid in FILE (TOML), or the built-in suite when FILE is omitted."""
@@ -150,6 +173,8 @@ def experiment(
         _print_cells(spec, total)
         return
     click.echo(f"experiment {spec.name!r}: {total} runs, backend {backend}, folder {folder}")
+    if backend == "serial" and _has_deep_learners(spec):
+        use_torch_threads(threads)  # the runs execute in this process
     try:
         result = run_experiment(
             spec,
@@ -160,6 +185,7 @@ def experiment(
             progress=progress,
             source_text=text,
             check=False,  # checked above, with the folder and the size the user confirmed
+            threads=threads,
         )
     except ValueError as error:  # ExperimentError, a store that is locked or not rlcore's
         raise click.ClickException(" ".join(str(error).split())) from None

@@ -52,6 +52,7 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
+from rlcore.configuration import FieldInfo, config_from_dict, describe
 from rlcore.experiments.registry import LearnerSpec, learner_spec
 from rlcore.experiments.spec import (
     BANDIT_KINDS,
@@ -196,33 +197,42 @@ def _measure(check: _Checker, value: Any, key: str, budget: Budget | None) -> Me
     return Measure(every, episodes, max_steps, exact, epsilon, success)
 
 
-def _type_accepts(annotation: str, value: Any) -> bool:
-    accepted = {part.strip() for part in str(annotation).split("|")}
-    if isinstance(value, bool):
-        return "bool" in accepted
-    if isinstance(value, int):
-        return bool(accepted & {"int", "float"})
-    if isinstance(value, float):
-        return "float" in accepted
-    if isinstance(value, str):
-        return "str" in accepted
-    if isinstance(value, list):
-        return any(name.startswith(("list", "tuple")) for name in accepted)
-    return False
+def _accepts(info: FieldInfo, value: Any) -> bool:
+    """Whether a TOML value can be setting ``info`` (its range is the config's to check)."""
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    accepted = {
+        "bool": isinstance(value, bool),
+        "int": isinstance(value, int) and not isinstance(value, bool),
+        "float": number,
+        "str": isinstance(value, str),
+        "choice": isinstance(value, str),
+        "ints": isinstance(value, list) and all(isinstance(item, int) for item in value),
+        "schedule": number or isinstance(value, str),
+    }
+    return accepted[info.kind]
 
 
-def _is_sweep(annotation: str, value: Any) -> bool:
+def _is_sweep(info: FieldInfo, value: Any) -> bool:
+    """A list sweeps, except for a list-valued setting, which sweeps a list of lists."""
     if not isinstance(value, list):
         return False
-    takes_lists = any(p.strip().startswith(("list", "tuple")) for p in str(annotation).split("|"))
-    return not takes_lists or (bool(value) and all(isinstance(item, list) for item in value))
+    return info.kind != "ints" or (bool(value) and all(isinstance(item, list) for item in value))
+
+
+_KIND_NAMES = {
+    "bool": "true or false", "int": "an integer", "float": "a number", "str": "a string",
+    "choice": "one of the choices", "ints": "a list of integers",
+    "schedule": "a number or a schedule such as \"linear:1,0.05,10000\"",
+}
 
 
 def _format_value(value: Any) -> str:
     return json.dumps(value) if isinstance(value, list) else f"{value}"
 
 
-def _learners(check: _Checker, value: Any, key: str, env_kinds: set[str]) -> list[LearnerEntry]:
+def _learners(
+    check: _Checker, value: Any, key: str, env_kinds: set[str], budget: Budget | None
+) -> list[LearnerEntry]:
     if isinstance(value, dict):
         value = [value]
     if not isinstance(value, list) or not value:
@@ -230,20 +240,23 @@ def _learners(check: _Checker, value: Any, key: str, env_kinds: set[str]) -> lis
     entries: list[LearnerEntry] = []
     labels: list[tuple[str, str]] = []
     for index, item in enumerate(value):
-        made = _learner(check, item, f"{key}[{index}]", env_kinds)
+        made = _learner(check, item, f"{key}[{index}]", env_kinds, budget)
         entries.extend(made)
         labels.extend((f"{key}[{index}].label", entry.label) for entry in made)
     check.distinct(labels, "learners")
     return entries
 
 
-def _learner(check: _Checker, value: Any, key: str, env_kinds: set[str]) -> list[LearnerEntry]:
+def _learner(
+    check: _Checker, value: Any, key: str, env_kinds: set[str], budget: Budget | None
+) -> list[LearnerEntry]:
     table = dict(check.table(value, key))
     name = check.text(table.pop("name", None), f"{key}.name")
     try:
         spec: LearnerSpec = learner_spec(name)
     except ValueError as error:
-        raise check.fail(f"{key}.name", str(error).split(";")[1].strip(), name) from None
+        problem = str(error).replace(f"unknown learner {name!r}", "unknown learner")
+        raise check.fail(f"{key}.name", problem, name) from None
     wanted = "bandit" if spec.kind == "bandit" else "mdp"
     if env_kinds != {wanted}:
         raise check.fail(f"{key}.name", f"{name!r} needs {wanted} environments only", name)
@@ -253,8 +266,11 @@ def _learner(check: _Checker, value: Any, key: str, env_kinds: set[str]) -> list
     entries = []
     for combination in itertools.product(*axes):
         options = dict(combination)
+        if "horizon" in _settings(spec) and "horizon" not in options and budget is not None:
+            if budget.unit == "steps":  # the schedules' horizon: the run's whole budget
+                options["horizon"] = budget.amount
         try:
-            config = spec.config_type(**options)
+            config = config_from_dict(spec.config_type, options, owner=name)
         except (TypeError, ValueError) as error:
             problem = f"rejected by {spec.config_type.__name__}: {error}"
             raise check.fail(key, problem, options) from None
@@ -263,22 +279,27 @@ def _learner(check: _Checker, value: Any, key: str, env_kinds: set[str]) -> list
     return entries
 
 
+def _settings(spec: LearnerSpec) -> dict[str, FieldInfo]:
+    return {info.name: info for info in describe(spec.config_type)}
+
+
 def _axes(
     check: _Checker, spec: LearnerSpec, table: dict[str, Any], key: str
 ) -> list[list[tuple[str, Any]]]:
-    """One list of (field, value) per hyperparameter, each value checked on its own."""
-    types = {item.name: str(item.type) for item in fields(spec.config_type)}
-    check.only(table, key, tuple(types))
+    """One list of (field, value) per setting, each value checked on its own."""
+    settings = _settings(spec)
+    check.only(table, key, tuple(settings))
     axes: list[list[tuple[str, Any]]] = []
     for param, raw in table.items():
-        options = raw if _is_sweep(types[param], raw) else [raw]
+        info = settings[param]
+        options = raw if _is_sweep(info, raw) else [raw]
         if not options:
             raise check.fail(f"{key}.{param}", "a sweep needs at least one value", raw)
         for option in options:
-            if not _type_accepts(types[param], option):
-                raise check.fail(f"{key}.{param}", f"must be of type {types[param]}", option)
+            if not _accepts(info, option):
+                raise check.fail(f"{key}.{param}", f"must be {_KIND_NAMES[info.kind]}", option)
             try:  # the config's own range check, with this field's key in the message
-                spec.config_type(**{param: option})
+                config_from_dict(spec.config_type, {param: option})
             except (TypeError, ValueError) as error:
                 raise check.refuse(f"{key}.{param}", str(error)) from None
         axes.append([(param, option) for option in options])
@@ -299,9 +320,9 @@ def _grid(check: _Checker, value: Any, key: str, seeds: int) -> GridSpec:
     envs = tuple(_env(check, item, f"{key}.env[{i}]") for i, item in enumerate(raw_envs))
     check.distinct([(f"{key}.env[{i}].label", env.label) for i, env in enumerate(envs)], "envs")
     kinds = {env.kind for env in envs}
-    learners = _learners(check, table.get("learner"), f"{key}.learner", kinds)
-    needs_budget = any(learner_spec(entry.name).kind != "solver" for entry in learners)
     budget = _budget(check, table["budget"], f"{key}.budget") if "budget" in table else None
+    learners = _learners(check, table.get("learner"), f"{key}.learner", kinds, budget)
+    needs_budget = any(learner_spec(entry.name).kind != "solver" for entry in learners)
     if needs_budget and budget is None:
         raise check.fail(
             f"{key}.budget", "is required for learners (steps, episodes, rounds)", None

@@ -62,6 +62,7 @@ from rlcore.experiments.store import (
     StoreMismatchError,
     identity_hash,
 )
+from rlcore.experiments.threads import chosen_threads, prepare_worker
 
 __all__ = ["BACKENDS", "PARENT_POLL_SECONDS", "ExperimentResult", "run_experiment", "runner_lock"]
 
@@ -224,6 +225,7 @@ def run_experiment(
     source_text: str = "",
     check: bool = True,
     max_runs: int | None = MAX_RUNS,
+    threads: int | None = None,
 ) -> ExperimentResult:
     """Run (or resume) ``experiment`` with its store in ``folder``; return what happened.
 
@@ -232,6 +234,9 @@ def run_experiment(
     caller that has just run it; ``max_runs=None`` accepts any size), StoreLockedError when
     another runner holds the folder, StoreMismatchError when it holds another experiment or
     other runs of this one, and StoreError when its store is damaged or not an rlcore store.
+    ``threads``: torch's threads in each worker process (default: the rules of
+    :mod:`rlcore.experiments.threads`, one unless the environment says otherwise); the serial
+    backend leaves this process's torch as it is.
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}; got {backend!r}")
@@ -246,7 +251,7 @@ def run_experiment(
         bar = tqdm(total=len(tasks) + skipped, initial=skipped, unit="run",
                    disable=not progress, desc=experiment.name)
         try:
-            for status in _dispatch(backend, tasks, workers, address, progress):
+            for status in _dispatch(backend, tasks, workers, address, progress, threads):
                 counts[status] = counts.get(status, 0) + 1
                 bar.update(1)
         except (KeyboardInterrupt, BrokenProcessPool) as error:
@@ -276,6 +281,7 @@ def _dispatch(
     workers: int | None,
     address: str | None,
     progress: bool = False,
+    threads: int | None = None,
 ) -> Iterator[str]:
     if not tasks:
         return iter(())
@@ -285,8 +291,8 @@ def _dispatch(
             for t in tasks
         )
     if backend == "process":
-        return _run_processes(tasks, workers or os.cpu_count() or 1)
-    return _run_ray(tasks, address, workers)
+        return _run_processes(tasks, workers or os.cpu_count() or 1, threads)
+    return _run_ray(tasks, address, workers, threads)
 
 
 def _execute_task(task: Task) -> str:
@@ -312,12 +318,21 @@ def _watch_parent() -> None:
     threading.Thread(target=watch, name="rlcore-watch-runner", daemon=True).start()
 
 
-def _run_processes(tasks: Sequence[Task], workers: int) -> Iterator[str]:
+def _start_worker(threads: int | None) -> None:
+    """Worker initializer: torch's threads (:mod:`~rlcore.experiments.threads`), the watch."""
+    prepare_worker(threads)
+    _watch_parent()
+
+
+def _run_processes(
+    tasks: Sequence[Task], workers: int, threads: int | None = None
+) -> Iterator[str]:
     """Spawned workers (safe on every platform); yield each run's status as it ends."""
     pool = ProcessPoolExecutor(
         min(workers, len(tasks)),
         mp_context=multiprocessing.get_context("spawn"),
-        initializer=_watch_parent,
+        initializer=_start_worker,
+        initargs=(threads,),
     )
     futures: set[Future[str]] = set()
     try:
@@ -338,10 +353,13 @@ def _as_completed(pending: set[Any], result: Callable[[Any], str]) -> Iterator[s
             yield result(future)
 
 
-def _run_ray(tasks: Sequence[Task], address: str | None, workers: int | None) -> Iterator[str]:
+def _run_ray(
+    tasks: Sequence[Task], address: str | None, workers: int | None, threads: int | None = None
+) -> Iterator[str]:
     """Ray tasks; ``address`` joins a running cluster, else a local one is started.
 
     A task that outlives its driver cannot write: a later runner's attempt fences it out.
+    Each task's torch gets :func:`~rlcore.experiments.threads.chosen_threads` threads.
     """
     try:
         import ray
@@ -355,7 +373,9 @@ def _run_ray(tasks: Sequence[Task], address: str | None, workers: int | None) ->
         elif workers is not None:
             options["num_cpus"] = workers
         ray.init(**options)
-    remote = ray.remote(num_cpus=1, max_retries=0)(_execute_task)
+    count = chosen_threads(threads)
+    environment = {"env_vars": {"OMP_NUM_THREADS": str(count)}} if count is not None else {}
+    remote = ray.remote(num_cpus=1, max_retries=0, runtime_env=environment)(_execute_task)
     pending = [remote.remote(task) for task in tasks]
     try:
         while pending:

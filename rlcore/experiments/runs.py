@@ -7,8 +7,10 @@ transaction, fenced by its attempt number. Everything depends on the run's seed 
 run gives the same metrics wherever it executes.
 
 Learners are consumed through the protocols only (``learn``, ``predict``,
-``episode_returns``, ``episode_lengths``): a run learns in chunks of ``measure.eval_every``
-budget units and measures between chunks. Exact diagnostics
+``episode_returns``, ``episode_lengths``): a run passes its whole budget to one ``learn``
+call and measures through the callback at every ``measure.eval_every`` budget units (and at
+the end), so a run learns exactly what the same configuration learns alone with the same
+seed. Exact diagnostics
 (:class:`~rlcore.evaluation.diagnostics.ExactDiagnostics`) are added when the environment's
 model is known; greedy Monte Carlo returns always.
 """
@@ -19,7 +21,6 @@ import time
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from rlcore.envs import action_arrows, grid_shape, make_registered
 from rlcore.evaluation.diagnostics import GAP, POLICY_VALUE, VALUE_ERROR, ExactDiagnostics, model_of
@@ -226,27 +227,42 @@ class _Measurements:
         }
 
 
+class _MeasurementPoints:
+    """The run's callback: measure at every ``eval_every`` budget units (the learn contract).
+
+    For a step budget it asks to be called every ``eval_every`` steps (``every``), for an
+    episode budget every ``eval_every`` finished episodes (``every_episodes``); learners
+    also call it before their first step, which is the measurement at step 0.
+    """
+
+    def __init__(self, measurements: _Measurements, unit: str, every: int) -> None:
+        self.measurements = measurements
+        if unit == "steps":
+            self.every = every
+        else:
+            self.every_episodes = every
+        self.last: tuple[int, int] | None = None
+
+    def __call__(self, learner: Any) -> None:
+        step = self.measurements.episodes(learner)
+        self.measurements.measure(learner, step)
+        self.last = (step, len(learner.episode_returns))
+
+
 def _learn(spec: RunSpec, writer: MetricWriter, progress: bool = False) -> dict[str, Any]:
+    """One learner's run: its whole budget in one ``learn`` call, measured by the callback."""
     assert spec.budget is not None
     learner_seed, eval_seed = spawn_seeds(spec.seed, 2)
     env = make_environment(spec.env)
     learner = learner_spec(spec.learner).factory(env, spec.config, learner_seed)
     measurements = _Measurements(spec, env, writer, eval_seed)
-    unit, amount, every = spec.budget.unit, spec.budget.amount, spec.measure.eval_every
-    measurements.measure(learner, 0)
-    done = 0
-    with tqdm(total=amount, unit=unit[:-1], leave=False, disable=not progress,
-              desc=spec.learner) as bar:
-        while done < amount:
-            chunk = min(every, amount - done)
-            if unit == "steps":
-                learner.learn(total_steps=chunk)
-            else:
-                learner.learn(episodes=chunk)
-            done += chunk
-            bar.update(chunk)
-            step = measurements.episodes(learner)
-            measurements.measure(learner, step)
+    unit, amount = spec.budget.unit, spec.budget.amount
+    points = _MeasurementPoints(measurements, unit, spec.measure.eval_every)
+    budget = {"total_steps": amount} if unit == "steps" else {"episodes": amount}
+    learner.learn(**budget, callback=points, progress=progress)
+    step = measurements.episodes(learner)
+    if points.last != (step, len(learner.episode_returns)):  # the end, between two points
+        measurements.measure(learner, step)
     return measurements.result(learner)
 
 

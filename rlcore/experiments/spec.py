@@ -12,11 +12,12 @@ from __future__ import annotations
 import itertools
 import json
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from rlcore import __version__
-from rlcore.experiments.registry import config_dict, learner_spec
+from rlcore.configuration import config_from_dict, config_to_dict
+from rlcore.experiments.registry import learner_spec
 from rlcore.seeding import spawn_seeds
 
 __all__ = [
@@ -147,14 +148,14 @@ class RunSpec:
         data = {
             "key": self.key,
             "grid": self.grid,
-            "env": config_dict(self.env),
+            "env": asdict(self.env),
             "learner": self.learner,
             "label": self.label,
-            "config": config_dict(self.config),
+            "config": config_to_dict(self.config),
             "seed_index": self.seed_index,
             "seed": self.seed,
-            "budget": None if self.budget is None else config_dict(self.budget),
-            "measure": config_dict(self.measure),
+            "budget": None if self.budget is None else asdict(self.budget),
+            "measure": asdict(self.measure),
         }
         return json.dumps(data, sort_keys=True)
 
@@ -162,7 +163,7 @@ class RunSpec:
     def from_json(cls, text: str) -> RunSpec:
         """Rebuild a run from :meth:`to_json`."""
         data = json.loads(text)
-        config = learner_spec(data["learner"]).config_type(**data["config"])
+        config = config_from_dict(learner_spec(data["learner"]).config_type, data["config"])
         budget = None if data["budget"] is None else Budget(**data["budget"])
         return cls(
             data["key"],
@@ -221,14 +222,14 @@ def run_identity(run: RunSpec, root_seed: int) -> dict[str, Any]:
     bandit family, and kwargs), the budget, the measurements, the root seed, the seed index
     and seed, and the rlcore version. Keys and labels only name a run; they are left out.
     """
-    env = config_dict(run.env)
+    env = asdict(run.env)
     del env["label"]
     return {
         "learner": run.learner,
-        "config": config_dict(run.config),
+        "config": config_to_dict(run.config),
         "env": env,
-        "budget": None if run.budget is None else config_dict(run.budget),
-        "measure": config_dict(run.measure),
+        "budget": None if run.budget is None else asdict(run.budget),
+        "measure": asdict(run.measure),
         "root_seed": root_seed,
         "seed_index": run.seed_index,
         "seed": run.seed,

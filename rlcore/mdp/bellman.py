@@ -16,12 +16,8 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
+from rlcore.mdp.csr import csr_matvec_add
 from rlcore.mdp.model import TabularMDP
-
-try:  # SciPy's CSR kernel y += A x, which `A @ x` wraps; accumulating saves a pass.
-    from scipy.sparse._sparsetools import csr_matvec as _csr_matvec
-except ImportError:  # pragma: no cover - a SciPy without the private kernel
-    _csr_matvec = None
 
 #: Dense T with at most this many entries is copied with gamma folded in.
 SMALL_DENSE_ENTRIES = 65_536
@@ -105,14 +101,9 @@ class BellmanOperator:
     def _multiply(self, block: _Block, values: np.ndarray) -> None:
         """Write R + (gamma T) V into the block's rows of the Q storage."""
         start, stop, matrix = block.start, block.stop, block.matrix
-        if _csr_matvec is None:
-            self._q[start:stop] = self.rewards[start:stop] + matrix @ values
-            return
         out = self._q[start:stop]
         np.copyto(out, self.rewards[start:stop])
-        _csr_matvec(
-            stop - start, matrix.shape[1], matrix.indptr, matrix.indices, matrix.data, values, out
-        )
+        csr_matvec_add(matrix, values, out)  # accumulates into R: one pass over the nonzeros
 
     def _map(self, work: Any) -> list[Any]:
         """Run ``work(block)`` on every row block, in the thread pool when there is one."""

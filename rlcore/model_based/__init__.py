@@ -5,7 +5,9 @@
 - :class:`ModelBasedAgent`: certainty equivalence, re-planning with warm-started value
   iteration, explored epsilon-greedily or by R-max optimism;
 - :class:`DynaQ` and :class:`PrioritizedSweeping`: Q-learning helped by planning updates
-  from the learned model, the remedies for slow reward propagation (section 13.2.8).
+  from the learned model, the remedies for slow reward propagation (section 13.2.8);
+- :class:`ModelBasedConfig`, :class:`DynaQConfig`, :class:`PrioritizedSweepingConfig`:
+  each learner's hyperparameters and their defaults, declared once.
 
 >>> from rlcore.envs import HallwayEnv
 >>> agent = ModelBasedAgent(HallwayEnv(), gamma=0.9, exploration="rmax", known_threshold=1)
@@ -13,7 +15,14 @@
 [1.0, 1000.0, 1000.0]
 """
 
-from rlcore.model_based.agent import EXPLORATIONS, REPLANNING, ModelBasedAgent
+from rlcore.model_based.agent import ModelBasedAgent
+from rlcore.model_based.config import (
+    EXPLORATIONS,
+    REPLANNING,
+    DynaQConfig,
+    ModelBasedConfig,
+    PrioritizedSweepingConfig,
+)
 from rlcore.model_based.counts import DENSE_COUNT_LIMIT, TransitionCounts, laplace_estimate
 from rlcore.model_based.dyna import DynaQ
 from rlcore.model_based.prioritized_sweeping import PrioritizedSweeping
@@ -23,8 +32,11 @@ __all__ = [
     "EXPLORATIONS",
     "REPLANNING",
     "DynaQ",
+    "DynaQConfig",
     "ModelBasedAgent",
+    "ModelBasedConfig",
     "PrioritizedSweeping",
+    "PrioritizedSweepingConfig",
     "TransitionCounts",
     "laplace_estimate",
 ]

@@ -26,31 +26,17 @@ from collections.abc import Iterator, Mapping
 from types import MappingProxyType
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import scipy.sparse as sp
 
 from rlcore.mdp import TabularMDP
+from rlcore.validation import check_discrete, check_integer, check_number
 
 __all__ = ["DENSE_COUNT_LIMIT", "TransitionCounts", "laplace_estimate"]
 
 #: Largest S * A * S for which TransitionCounts also keeps the dense (S, A, S) count array.
 DENSE_COUNT_LIMIT = 1_000_000
-
-
-def _check_count(value: Any, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be a positive integer; got {value!r}")
-    return int(value)
-
-
-def _check_smoothing(smoothing: Any) -> float:
-    if (
-        isinstance(smoothing, bool)
-        or not isinstance(smoothing, (int, float, np.floating))
-        or not (0.0 <= float(smoothing) < float("inf"))
-    ):
-        raise ValueError(f"smoothing must be a finite number >= 0; got {smoothing!r}")
-    return float(smoothing)
 
 
 def laplace_estimate(counts: Any, *, smoothing: float = 1.0) -> np.ndarray:
@@ -70,7 +56,7 @@ def laplace_estimate(counts: Any, *, smoothing: float = 1.0) -> np.ndarray:
     [0.3, 0.4, 0.1, 0.1, 0.1]
 
     """
-    smoothing = _check_smoothing(smoothing)
+    smoothing = check_number(smoothing, "smoothing", low=0.0)
     array = np.asarray(counts, dtype=np.float64)
     if array.ndim != 3 or array.shape[0] != array.shape[2] or 0 in array.shape:
         raise ValueError(
@@ -103,8 +89,10 @@ class TransitionCounts:
     """
 
     def __init__(self, num_states: int, num_actions: int, *, dense: bool | None = None) -> None:
-        self.num_states = _check_count(num_states, "num_states")
-        self.num_actions = _check_count(num_actions, "num_actions")
+        self.num_states = check_integer(num_states, "num_states", minimum=1)
+        self.num_actions = check_integer(num_actions, "num_actions", minimum=1)
+        self._state_space = gym.spaces.Discrete(self.num_states)
+        self._action_space = gym.spaces.Discrete(self.num_actions)
         entries = self.num_states**2 * self.num_actions
         self.dense = entries <= DENSE_COUNT_LIMIT if dense is None else bool(dense)
         self._dense_counts = (
@@ -126,13 +114,6 @@ class TransitionCounts:
         self._num_entries = 0
 
     # -- observing ----------------------------------------------------------------------
-    def _check_state(self, value: Any, name: str) -> int:
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-            raise ValueError(f"{name} must be an integer state; got {value!r}")
-        if not 0 <= int(value) < self.num_states:
-            raise ValueError(f"{name} {value!r} is outside 0..{self.num_states - 1}")
-        return int(value)
-
     def observe(
         self, state: int, action: int, reward: float, next_state: int, *, terminated: bool = False
     ) -> None:
@@ -141,18 +122,10 @@ class TransitionCounts:
         The reward mean is kept incrementally, R-hat <- R-hat + (r - R-hat) / #(s, a), which
         reproduces a deterministic reward exactly.
         """
-        state = self._check_state(state, "state")
-        next_state = self._check_state(next_state, "next_state")
-        if (
-            isinstance(action, (bool, np.bool_))
-            or not isinstance(action, (int, np.integer))
-            or not 0 <= int(action) < self.num_actions
-        ):
-            raise ValueError(f"action {action!r} is outside 0..{self.num_actions - 1}")
-        reward = float(reward)
-        if not np.isfinite(reward):
-            raise ValueError(f"reward must be finite; got {reward!r}")
-        action = int(action)
+        state = check_discrete(state, self._state_space, "state")
+        next_state = check_discrete(next_state, self._state_space, "next_state")
+        action = check_discrete(action, self._action_space, "action")
+        reward = check_number(float(reward), "reward")
         row = state * self.num_actions + action
         successors = self._successors.setdefault(row, {})
         if next_state not in successors:
@@ -273,9 +246,8 @@ class TransitionCounts:
         The mean equals the observed reward when rewards are deterministic. The default 0
         is neutral; an optimistic ``default`` (R-max) makes unvisited pairs attractive.
         """
-        if not np.isfinite(default):
-            raise ValueError(f"default must be finite; got {default!r}")
-        return np.where(self._visits > 0, self._reward_means, float(default))
+        default = check_number(default, "default")
+        return np.where(self._visits > 0, self._reward_means, default)
 
     def transition_estimate(self, *, smoothing: float = 1.0) -> np.ndarray:
         """T-hat of :func:`laplace_estimate` on these counts, shape (S, A, S)."""
@@ -312,12 +284,12 @@ class TransitionCounts:
             initial: start distribution or state of the MDP (TabularMDP's default: 0).
 
         """
-        smoothing = _check_smoothing(smoothing)
+        smoothing = check_number(smoothing, "smoothing", low=0.0)
         unknown_mask = self._unknown_mask(unknown)
         rewards = self.reward_estimate(default=default_reward)
-        loop_reward = default_reward if unknown_reward is None else unknown_reward
-        if not np.isfinite(loop_reward):
-            raise ValueError(f"unknown_reward must be finite; got {unknown_reward!r}")
+        loop_reward = check_number(
+            default_reward if unknown_reward is None else unknown_reward, "unknown_reward"
+        )
         if self._dense_counts is not None:
             transitions: Any = laplace_estimate(self._dense_counts, smoothing=smoothing)
             states, actions = np.nonzero(unknown_mask)

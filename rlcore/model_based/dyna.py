@@ -29,15 +29,12 @@ from typing import Any
 
 import numpy as np
 
+from rlcore.configuration import build_config
 from rlcore.exploration import EpsilonGreedy
+from rlcore.model_based.config import DynaQConfig
 from rlcore.model_based.counts import TransitionCounts
-from rlcore.model_based.learner import (
-    ModelLearner,
-    check_finite,
-    check_integer,
-    check_number,
-)
-from rlcore.schedules import Schedule, as_schedule, schedule_from_dict, schedule_to_dict
+from rlcore.model_based.learner import ModelLearner
+from rlcore.schedules import as_schedule
 from rlcore.tabular.updates import q_learning_update
 
 __all__ = ["DynaQ", "sample_model"]
@@ -66,60 +63,34 @@ class DynaQ(ModelLearner):
 
     Args:
         env: a Gymnasium env with Discrete observation and action spaces.
-        learning_rate: alpha in [0, 1], a number or a schedule (of the step count and the
-            pair's visit count; planning updates use the real pair's count).
-        gamma: the discount in [0, 1].
-        epsilon: epsilon-greedy's epsilon, a number or a schedule.
-        q_init: the initial Q-value of every pair.
-        planning_steps: n, the simulated updates per real step (0 is Q-learning).
         seed: seeds the env's first reset, exploration and the planning draws.
+        config: a :class:`~rlcore.model_based.config.DynaQConfig`; its fields may also be
+            given as keywords (``planning_steps=50``), over ``config`` or the defaults. See
+            DynaQConfig for each setting (``learning_rate``, ``gamma``, ``epsilon``,
+            ``q_init``, ``planning_steps``) and its default.
+
+    The learning rate is a number or a schedule of the step count and the pair's visit
+    count; a planning update uses the visit count of the pair it replays.
 
     Shapes: ``q_values`` (S, A); ``model.counts`` (S, A, S).
 
     """
 
+    config_class = DynaQConfig
+    config: DynaQConfig
     generator_names = ("explore_rng", "planning_rng")
 
     def __init__(
-        self,
-        env: Any,
-        *,
-        learning_rate: float | Schedule = 0.1,
-        gamma: float = 0.99,
-        epsilon: float | Schedule = 0.1,
-        q_init: float = 0.0,
-        planning_steps: int = 10,
-        seed: int = 0,
+        self, env: Any, *, seed: int = 0, config: DynaQConfig | None = None, **settings: Any
     ) -> None:
         self._setup(env, seed)
-        self.learning_rate = as_schedule(learning_rate, "learning_rate", 0.0, 1.0)
-        self.gamma = check_number(gamma, "gamma", 0.0, 1.0)
-        self.strategy = EpsilonGreedy(epsilon)
-        self.q_init = check_finite(q_init, "q_init")
-        self.planning_steps = check_integer(planning_steps, "planning_steps", 0)
+        self.config = build_config(DynaQConfig, config, settings, type(self).__name__)
+        self.learning_rate = as_schedule(self.config.learning_rate, "learning_rate", 0.0, 1.0)
+        self.strategy = EpsilonGreedy(self.config.epsilon)
         self.model = TransitionCounts(self.num_states, self.num_actions)
-        self._q_values = np.full((self.num_states, self.num_actions), self.q_init)
+        self._q_values = np.full((self.num_states, self.num_actions), self.config.q_init)
         self.planning_rng: np.random.Generator
         self._observed_rows: list[int] = []
-
-    def config(self) -> dict[str, Any]:
-        """The constructor's keyword arguments as JSON."""
-        return {
-            "learning_rate": schedule_to_dict(self.learning_rate),
-            "gamma": self.gamma,
-            "epsilon": schedule_to_dict(self.strategy.epsilon),
-            "q_init": self.q_init,
-            "planning_steps": self.planning_steps,
-            "seed": self.seed,
-        }
-
-    @classmethod
-    def _kwargs_from_config(cls, config: dict[str, Any]) -> dict[str, Any]:
-        return {
-            **config,
-            "learning_rate": schedule_from_dict(config["learning_rate"]),
-            "epsilon": schedule_from_dict(config["epsilon"]),
-        }
 
     def update(
         self, observation: Any, action: Any, reward: float, next_observation: Any, terminated: bool
@@ -135,7 +106,7 @@ class DynaQ(ModelLearner):
         td_error = q_learning_update(
             q_values, state, action, float(reward), next_state, bool(terminated), alpha, gamma
         )
-        for _ in range(self.planning_steps):
+        for _ in range(self.config.planning_steps):
             s, a, r, s_next, done = sample_model(self.model, self._observed_rows, self.planning_rng)
             planning_alpha = self.learning_rate(self.progress.steps, self.model.visit_count(s, a))
             q_learning_update(q_values, s, a, r, s_next, done, planning_alpha, gamma)

@@ -1,9 +1,15 @@
 """What every model-based learner shares: its environment, loop, greedy policy and checkpoint.
 
-A learner keeps ``q_values`` (S, A), a :class:`TransitionCounts` model, a generator per
-purpose (``explore_rng``, and ``planning_rng`` where planning samples) and the loop's
-position. Its checkpoint is one safetensors file (arrays) with JSON metadata (the
-configuration, generator states, loop position): no pickle, written atomically.
+A learner keeps its configuration (``config``, a frozen dataclass of
+:mod:`rlcore.model_based.config`), ``q_values`` (S, A), a :class:`TransitionCounts` model, a
+generator per purpose (``explore_rng``, and ``planning_rng`` where planning samples) and the
+loop's position (``progress``). Its checkpoint is one safetensors file (arrays) with JSON
+metadata (the seed and configuration, generator states, loop position): no pickle, written
+atomically.
+
+Seeds: the env's first reset gets :func:`rlcore.seeding.env_seed` of the learner's seed
+(child 1 of :func:`rlcore.seeding.spawn_seeds`); the generators take the other children in
+the order of ``generator_names`` (``explore_rng`` child 0, ``planning_rng`` child 2).
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ from typing import Any, ClassVar, TypeVar, cast
 import gymnasium as gym
 import numpy as np
 
+from rlcore.configuration import config_from_dict, config_to_dict
 from rlcore.envs import env_for_file
 from rlcore.exploration import EpsilonGreedy
 from rlcore.mdp import greedy_policy
@@ -25,83 +32,48 @@ from rlcore.model_based.loop import (
     progress_to_dict,
     run_loop,
 )
-from rlcore.saving import load_file, save_file
-from rlcore.seeding import generator_from_state, generator_state, make_rng
-from rlcore.validation import check_env
+from rlcore.saving import SavedFile, load_file, save_file
+from rlcore.seeding import ENV_CHILD, generator_from_state, generator_state, make_rng, spawn_seeds
+from rlcore.validation import check_discrete, check_discrete_spaces, check_seed
 
-__all__ = ["ModelLearner", "check_discrete_env", "check_state"]
+__all__ = ["ModelLearner", "generator_seeds"]
 
 LearnerT = TypeVar("LearnerT", bound="ModelLearner")
 
 
-def check_discrete_env(env: Any, learner: str = "a model-based learner") -> tuple[int, int]:
-    """Return (S, A) of an env with Discrete observation and action spaces, or raise."""
-    check_env(env, learner)
-    for name in ("observation_space", "action_space"):
-        space = getattr(env, name)
-        if not isinstance(space, gym.spaces.Discrete) or int(space.start) != 0:
-            raise ValueError(
-                f"a tabular learner needs a Discrete {name} starting at 0; got {space!r}"
-            )
-    return int(env.observation_space.n), int(env.action_space.n)
+def generator_seeds(seed: int, count: int) -> list[int]:
+    """``count`` children of ``spawn_seeds(seed, ...)`` for a learner's generators.
 
+    Every child but :data:`rlcore.seeding.ENV_CHILD`, which seeds the env:
 
-def check_state(value: Any, num_states: int, name: str = "state") -> int:
-    """Return ``value`` as a state index in 0..S-1, or raise naming it."""
-    if isinstance(value, np.ndarray) and value.ndim == 0:
-        value = value[()]
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{name} must be an integer state; got {value!r}")
-    if not 0 <= int(value) < num_states:
-        raise ValueError(f"{name} {value!r} is outside 0..{num_states - 1}")
-    return int(value)
-
-
-def check_number(
-    value: Any, name: str, low: float, high: float, *, open_low: bool = False
-) -> float:
-    """Return ``value`` as a float in [low, high] ((low, high] with ``open_low``), or raise."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a number; got {value!r}")
-    number = float(value)
-    if not (low < number if open_low else low <= number) or not number <= high:
-        bracket = "(" if open_low else "["
-        raise ValueError(f"{name} must be in {bracket}{low:g}, {high:g}]; got {value!r}")
-    return number
-
-
-def check_finite(value: Any, name: str) -> float:
-    """Return ``value`` as a finite float, or raise naming it."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a number; got {value!r}")
-    if not np.isfinite(value):
-        raise ValueError(f"{name} must be finite; got {value!r}")
-    return float(value)
-
-
-def check_integer(value: Any, name: str, minimum: int) -> int:
-    """Return ``value`` as an int >= ``minimum``, or raise."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}; got {value!r}")
-    return int(value)
+    >>> from rlcore.seeding import spawn_seeds
+    >>> generator_seeds(0, 2) == [spawn_seeds(0, 3)[0], spawn_seeds(0, 3)[2]]
+    True
+    """
+    children = spawn_seeds(seed, count + 1)
+    return [child for index, child in enumerate(children) if index != ENV_CHILD]
 
 
 class ModelLearner:
     """Base of the model-based learners: the loop, greedy policy, diagnostics and saving.
 
-    Subclasses set ``num_states``, ``num_actions``, ``model`` (TransitionCounts),
-    ``_q_values`` and the generators, and implement ``act``, ``update``, ``config`` and
-    ``_arrays`` / ``_restore``.
+    Subclasses set ``config_class``, build ``config`` with
+    :func:`rlcore.configuration.build_config`, call ``_setup``, set ``model``
+    (TransitionCounts), ``strategy`` and ``_q_values``, and implement ``update`` and, for
+    state beyond the model, Q-values and generators, ``_arrays`` / ``_metadata`` /
+    ``_restore``.
     """
 
+    #: The configuration dataclass of the learner (what :meth:`load` rebuilds).
+    config_class: ClassVar[type[Any]]
     #: Names of the generators the learner owns (saved and restored with the checkpoint).
     generator_names: ClassVar[tuple[str, ...]] = ("explore_rng",)
 
-    env: Any
+    config: Any
+    env: gym.Env[Any, Any]
     seed: int
     num_states: int
     num_actions: int
-    gamma: float
     model: TransitionCounts
     progress: EpisodeProgress
     explore_rng: np.random.Generator
@@ -109,17 +81,22 @@ class ModelLearner:
     _q_values: np.ndarray
 
     def _setup(self, env: Any, seed: int) -> None:
-        self.num_states, self.num_actions = check_discrete_env(env, type(self).__name__)
+        self.num_states, self.num_actions = check_discrete_spaces(env, type(self).__name__)
         self.env = env
-        self.seed = check_integer(seed, "seed", 0)
+        self.seed = check_seed(seed)
         self.progress = EpisodeProgress()
-        children = np.random.SeedSequence(self.seed).spawn(len(self.generator_names))
+        children = generator_seeds(self.seed, len(self.generator_names))
         for name, child in zip(self.generator_names, children, strict=True):
             setattr(self, name, make_rng(child))
 
+    @property
+    def gamma(self) -> float:
+        """The discount (``config.gamma``)."""
+        return float(self.config.gamma)
+
     def act(self, observation: Any) -> int:
         """Epsilon-greedy on Q(s, .) with ``explore_rng`` (ties at random)."""
-        state = check_state(observation, self.num_states, "observation")
+        state = check_discrete(observation, self.env.observation_space, "state")
         return self.strategy.select(self._q_values[state], self.progress.steps, self.explore_rng)
 
     def update(
@@ -133,9 +110,10 @@ class ModelLearner:
         self, observation: Any, action: Any, next_observation: Any
     ) -> tuple[int, int, int]:
         """(state, action, next_state) of one step, each checked against its space."""
-        state = check_state(observation, self.num_states, "observation")
-        next_state = check_state(next_observation, self.num_states, "next_observation")
-        return state, check_state(action, self.num_actions, "action"), next_state
+        spaces = self.env.observation_space, self.env.action_space
+        state = check_discrete(observation, spaces[0], "state")
+        next_state = check_discrete(next_observation, spaces[0], "next_state")
+        return state, check_discrete(action, spaces[1], "action"), next_state
 
     def _td_error(
         self, state: int, action: int, reward: float, next_state: int, terminated: bool
@@ -158,7 +136,7 @@ class ModelLearner:
 
     def predict(self, observation: Any) -> int:
         """The greedy action arg max_a Q(s, a), ties toward the lowest action."""
-        state = check_state(observation, self.num_states, "observation")
+        state = check_discrete(observation, self.env.observation_space, "state")
         return int(np.argmax(self._q_values[state]))
 
     def policy(self) -> np.ndarray:
@@ -190,25 +168,22 @@ class ModelLearner:
     ) -> LearnerT:
         """Run the loop for ``total_steps`` more steps and/or ``episodes`` more episodes.
 
-        ``callback(learner)`` (e.g. :class:`rlcore.evaluation.ExactDiagnostics`) runs every
-        ``callback.every`` steps (default 1); returning False stops the loop.
-        Calling ``learn`` again continues where it stopped, mid-episode included.
+        The learner learns from every step, so it stops exactly at the budget: after
+        ``total_steps`` more environment steps, or at the end of the ``episodes``-th episode
+        finished in this call, whichever comes first (at least one of the two, see
+        :class:`rlcore.budget.Budget`). A call may stop in the middle of an episode; the next
+        call goes on with it, so ``learn(a); learn(b)`` gives the same learner as
+        ``learn(a + b)``.
+
+        ``callback(learner)`` (e.g. :class:`rlcore.evaluation.ExactDiagnostics`) is called
+        before the first step and at the points of :class:`rlcore.budget.CallbackPoints`
+        (every ``callback.every`` steps, default 1, and every ``callback.every_episodes``
+        episodes); returning False stops the loop. ``progress`` shows a progress bar.
         """
-        if self.env is None:
-            raise RuntimeError("this learner has no environment; load it with env=...")
         run_loop(self, total_steps, episodes, callback, progress)
         return self
 
     # -- saving -------------------------------------------------------------------------
-    def config(self) -> dict[str, Any]:
-        """The constructor's keyword arguments as JSON."""
-        raise NotImplementedError
-
-    @classmethod
-    def _kwargs_from_config(cls, config: dict[str, Any]) -> dict[str, Any]:
-        """Constructor keywords from :meth:`config`'s JSON (schedules rebuilt)."""
-        return dict(config)
-
     def _arrays(self) -> dict[str, np.ndarray]:
         return {}
 
@@ -228,10 +203,9 @@ class ModelLearner:
             "progress": progress_to_dict(self.progress, self.env),
             "learner": self._metadata(),
         }
-        save_file(
-            path, arrays, learner=type(self).__name__, config=self.config(), state=state,
-            env=self.env,
-        )
+        config = {"seed": self.seed, **config_to_dict(self.config)}
+        save_file(path, arrays, learner=type(self).__name__, config=config, state=state,
+                  env=self.env)
 
     @classmethod
     def load(cls: type[LearnerT], path: str | os.PathLike[str], env: Any = None) -> LearnerT:
@@ -239,18 +213,27 @@ class ModelLearner:
         saved = load_file(path, learner=cls.__name__)
         env = env_for_file(saved, env)
         with saved.reading():
-            learner = cast(Any, cls)(env, **cls._kwargs_from_config(saved.config))
-            shape = (learner.num_states, learner.num_actions)
-            learner.model = TransitionCounts.from_arrays(
-                *shape, saved.arrays, dense=learner.model.dense
-            )
-            q_values = saved.array("q_values", shape=shape, kind="f")
-            learner._q_values = np.array(q_values, dtype=np.float64)
-            generators = saved.state["generators"]
-            if set(generators) != set(cls.generator_names):
-                raise ValueError(f"generators {sorted(generators)}; expected {cls.generator_names}")
-            for name, state in generators.items():
-                setattr(learner, name, generator_from_state(state))
-            learner.progress = progress_from_dict(saved.state["progress"], env)
-            learner._restore(saved.arrays, saved.state["learner"])
+            settings = dict(saved.config)
+            seed = settings.pop("seed")
+            config = config_from_dict(cls.config_class, settings, owner=cls.__name__)
+            learner = cast(Any, cls)(env, seed=seed, config=config)
+            learner.restore(saved)
         return cast(LearnerT, learner)
+
+    def restore(self, saved: SavedFile) -> None:
+        """Put this learner where the run saved in ``saved`` stopped (what :meth:`load` does).
+
+        The learner must have been built with the file's seed, configuration and a matching
+        env; every saved array is checked against this learner's sizes, never the file's.
+        """
+        shape = (self.num_states, self.num_actions)
+        self.model = TransitionCounts.from_arrays(*shape, saved.arrays, dense=self.model.dense)
+        q_values = saved.array("q_values", shape=shape, kind="f")
+        self._q_values = np.array(q_values, dtype=np.float64)
+        generators = saved.state["generators"]
+        if set(generators) != set(self.generator_names):
+            raise ValueError(f"generators {sorted(generators)}; expected {self.generator_names}")
+        for name, state in generators.items():
+            setattr(self, name, generator_from_state(state))
+        self.progress = progress_from_dict(saved.state["progress"], self.env)
+        self._restore(saved.arrays, saved.state["learner"])

@@ -4,6 +4,12 @@ One screen, in the chapter's order: act -> step -> update (learn from the step) 
 ``terminated`` ends an episode without bootstrapping; ``truncated`` (a time limit) ends it
 too, but the learner is told only ``terminated``, so it bootstraps through truncation.
 
+It keeps the learn contract of :mod:`rlcore.budget`: the budget is a
+:class:`~rlcore.budget.Budget`, the callback is called at the
+:class:`~rlcore.budget.CallbackPoints`, and the env's first reset is seeded with
+:func:`rlcore.seeding.env_seed` of the learner's seed (every later reset continues the env's
+own generator).
+
 The loop's position (the current observation, the episode so far, the environment's state
 and generator) is part of the learner's checkpoint, so a run stopped in the middle of an
 episode and resumed equals one that was never stopped.
@@ -18,9 +24,9 @@ from typing import Any, Protocol
 import gymnasium as gym
 from tqdm import tqdm
 
-from rlcore.budget import check_budget
+from rlcore.budget import Budget, CallbackPoints
 from rlcore.envs import TabularEnv
-from rlcore.seeding import generator_from_state, generator_state
+from rlcore.seeding import env_seed, generator_from_state, generator_state
 
 __all__ = [
     "EpisodeProgress",
@@ -36,13 +42,21 @@ class EpisodeProgress:
     """Where the loop stands: the episode in progress (if any) and the steps taken."""
 
     steps: int = 0
+    """Environment steps taken (all calls)."""
     episodes: int = 0
+    """Episodes finished (all calls)."""
     observation: int | None = None
+    """The state of the episode in progress; None between episodes."""
     episode_return: float = 0.0
+    """Undiscounted reward of the episode in progress so far."""
     episode_length: int = 0
+    """Steps of the episode in progress so far."""
     env_seeded: bool = False
+    """Whether the env's first reset (the seeded one) has happened."""
     returns: list[float] = field(default_factory=list)
+    """The return of every finished episode."""
     lengths: list[int] = field(default_factory=list)
+    """The length of every finished episode."""
 
 
 class LoopLearner(Protocol):
@@ -63,7 +77,7 @@ class LoopLearner(Protocol):
 
 def _start_episode(learner: LoopLearner) -> int:
     progress = learner.progress
-    seed = None if progress.env_seeded else learner.seed
+    seed = None if progress.env_seeded else env_seed(learner.seed)
     observation, _ = learner.env.reset(seed=seed)
     progress.env_seeded = True
     progress.observation = int(observation)
@@ -80,35 +94,38 @@ def run_loop(
 ) -> None:
     """Run ``learner`` for ``total_steps`` more steps and/or ``episodes`` more episodes.
 
-    Whichever budget runs out first stops the loop. ``callback(learner)`` runs every
-    ``callback.every`` steps (1 when it has no ``every``; the convention of
-    :class:`rlcore.evaluation.ExactDiagnostics` and the tabular loop), at the start too,
-    and stops the loop by returning False.
+    Whichever budget runs out first stops the loop, exactly there (mid-episode included: the
+    next call goes on with the episode). ``callback(learner)`` is called before the first
+    step and then at the :class:`~rlcore.budget.CallbackPoints` (after a step that brings
+    the step count to a multiple of ``callback.every``, or that ends an episode bringing the
+    episode count to a multiple of ``callback.every_episodes``; once per step at most);
+    returning False stops the loop.
     """
-    total_steps, episodes = check_budget(total_steps, episodes)
+    budget = Budget.of(total_steps, episodes)
+    points = CallbackPoints(callback) if callback is not None else None
     progress = learner.progress
-    step_goal = None if total_steps is None else progress.steps + total_steps
-    episode_goal = None if episodes is None else progress.episodes + episodes
-    every = int(getattr(callback, "every", 1)) if callback is not None else 0
-    if callback is not None and every < 1:
-        raise ValueError(f"callback.every must be a positive integer; got {every!r}")
-    if every and progress.steps % every == 0 and callback(learner) is False:  # type: ignore[misc]
+    step_goal = None if budget.total_steps is None else progress.steps + budget.total_steps
+    episode_goal = None if budget.episodes is None else progress.episodes + budget.episodes
+    if callback is not None and callback(learner) is False:
         return
-    bar = tqdm(total=total_steps, disable=not show_progress, desc=type(learner).__name__)
+    bar = tqdm(total=budget.total_steps, disable=not show_progress, desc=type(learner).__name__)
     try:
         while (step_goal is None or progress.steps < step_goal) and (
             episode_goal is None or progress.episodes < episode_goal
         ):
-            _step(learner)
+            ended = _step(learner)
             bar.update(1)
-            if every and progress.steps % every == 0 and callback(learner) is False:  # type: ignore[misc]
+            if callback is None or points is None:
+                continue
+            due = points.at_step(progress.steps) or (ended and points.at_episode(progress.episodes))
+            if due and callback(learner) is False:
                 break
     finally:
         bar.close()
 
 
-def _step(learner: LoopLearner) -> None:
-    """One step of the chapter's loop: act, step the env, learn, book-keep the episode."""
+def _step(learner: LoopLearner) -> bool:
+    """One step of the chapter's loop: act, step the env, learn, book-keep; whether it ended."""
     progress = learner.progress
     observation = progress.observation
     if observation is None:
@@ -125,6 +142,8 @@ def _step(learner: LoopLearner) -> None:
         progress.lengths.append(progress.episode_length)
         progress.episodes += 1
         progress.observation = None
+        return True
+    return False
 
 
 def progress_to_dict(progress: EpisodeProgress, env: gym.Env[Any, Any]) -> dict[str, Any]:

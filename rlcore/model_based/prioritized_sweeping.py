@@ -21,15 +21,11 @@ from typing import Any
 
 import numpy as np
 
+from rlcore.configuration import build_config
 from rlcore.exploration import EpsilonGreedy
+from rlcore.model_based.config import PrioritizedSweepingConfig
 from rlcore.model_based.counts import TransitionCounts
-from rlcore.model_based.learner import (
-    ModelLearner,
-    check_finite,
-    check_integer,
-    check_number,
-)
-from rlcore.schedules import Schedule, schedule_from_dict, schedule_to_dict
+from rlcore.model_based.learner import ModelLearner
 
 __all__ = ["PrioritizedSweeping"]
 
@@ -39,12 +35,12 @@ class PrioritizedSweeping(ModelLearner):
 
     Args:
         env: a Gymnasium env with Discrete observation and action spaces.
-        gamma: the discount in [0, 1].
-        epsilon: epsilon-greedy's epsilon, a number or a schedule.
-        q_init: the initial Q-value of every pair.
-        planning_steps: n, the most backups popped from the queue per real step.
-        priority_threshold: theta, the smallest |delta| queued (> 0).
         seed: seeds the env's first reset and exploration.
+        config: a :class:`~rlcore.model_based.config.PrioritizedSweepingConfig`; its fields
+            may also be given as keywords (``planning_steps=20``), over ``config`` or the
+            defaults. See PrioritizedSweepingConfig for each setting (``gamma``,
+            ``epsilon``, ``q_init``, ``planning_steps``, ``priority_threshold``) and its
+            default.
 
     Shapes: ``q_values`` (S, A); ``model.counts`` (S, A, S).
 
@@ -57,46 +53,27 @@ class PrioritizedSweeping(ModelLearner):
 
     """
 
+    config_class = PrioritizedSweepingConfig
+    config: PrioritizedSweepingConfig
+
     def __init__(
         self,
         env: Any,
         *,
-        gamma: float = 0.99,
-        epsilon: float | Schedule = 0.1,
-        q_init: float = 0.0,
-        planning_steps: int = 10,
-        priority_threshold: float = 1e-6,
         seed: int = 0,
+        config: PrioritizedSweepingConfig | None = None,
+        **settings: Any,
     ) -> None:
         self._setup(env, seed)
-        self.gamma = check_number(gamma, "gamma", 0.0, 1.0)
-        self.strategy = EpsilonGreedy(epsilon)
-        self.q_init = check_finite(q_init, "q_init")
-        self.planning_steps = check_integer(planning_steps, "planning_steps", 0)
-        self.priority_threshold = check_number(
-            priority_threshold, "priority_threshold", 0.0, np.inf, open_low=True
-        )
+        self.config = build_config(PrioritizedSweepingConfig, config, settings, type(self).__name__)
+        self.strategy = EpsilonGreedy(self.config.epsilon)
         self.model = TransitionCounts(self.num_states, self.num_actions)
-        self._q_values = np.full((self.num_states, self.num_actions), self.q_init)
-        self._best = [self.q_init] * self.num_states  # max_a Q(s, a), kept as Python floats
+        q_init = self.config.q_init
+        self._q_values = np.full((self.num_states, self.num_actions), q_init)
+        self._best = [q_init] * self.num_states  # max_a Q(s, a), kept as Python floats
         self._queue: list[tuple[float, int, int]] = []  # (-priority, order, row), lazily pruned
         self._queued: dict[int, float] = {}  # row -> its current priority in the queue
         self._order = 0
-
-    def config(self) -> dict[str, Any]:
-        """The constructor's keyword arguments as JSON."""
-        return {
-            "gamma": self.gamma,
-            "epsilon": schedule_to_dict(self.strategy.epsilon),
-            "q_init": self.q_init,
-            "planning_steps": self.planning_steps,
-            "priority_threshold": self.priority_threshold,
-            "seed": self.seed,
-        }
-
-    @classmethod
-    def _kwargs_from_config(cls, config: dict[str, Any]) -> dict[str, Any]:
-        return {**config, "epsilon": schedule_from_dict(config["epsilon"])}
 
     def model_error(self, state: int, action: int) -> float:
         """delta(s, a) = R-hat + gamma sum_s' T-hat max_a' Q(s', .) - Q(s, a) on the model."""
@@ -110,7 +87,7 @@ class PrioritizedSweeping(ModelLearner):
         return target - float(self._q_values[state, action])
 
     def _push(self, row: int, priority: float) -> None:
-        if priority <= self.priority_threshold or priority <= self._queued.get(row, 0.0):
+        if priority <= self.config.priority_threshold or priority <= self._queued.get(row, 0.0):
             return
         self._queued[row] = priority
         self._order += 1
@@ -133,7 +110,7 @@ class PrioritizedSweeping(ModelLearner):
         self.model.observe(state, action, reward, next_state, terminated=terminated)
         self._push(state * self.num_actions + action, abs(self.model_error(state, action)))
         backups = 0
-        while backups < self.planning_steps:
+        while backups < self.config.planning_steps:
             row = self._pop()
             if row is None:
                 break

@@ -5,6 +5,8 @@
 >>> learner = FiniteDifference(gym.make("CartPole-v1"), "linear_softmax", seed=0)
 >>> learner.episodes_per_gradient  # (P + 1) * m = (5 * 2 + 1) * 2
 22
+>>> learner.config.policy, learner.config.episodes_per_estimate
+('linear_softmax', 2)
 
 ``MLPSoftmaxPolicy`` needs torch and is imported only when it is first used.
 """
@@ -14,6 +16,7 @@ from __future__ import annotations
 from typing import Any
 
 from rlcore.policy_search.baselines import LinearValueBaseline, RunningMeanBaseline
+from rlcore.policy_search.config import FiniteDifferenceConfig, ReinforceConfig
 from rlcore.policy_search.finite_difference import (
     FiniteDifference,
     finite_difference_gradient,
@@ -21,7 +24,12 @@ from rlcore.policy_search.finite_difference import (
     perturbations,
 )
 from rlcore.policy_search.linear import LinearGaussianPolicy, LinearSoftmaxPolicy
-from rlcore.policy_search.loop import PolicySearchLearner, discounted_returns
+from rlcore.policy_search.loop import (
+    EpisodeLearner,
+    LoopProgress,
+    PolicySearchLearner,
+    discounted_returns,
+)
 from rlcore.policy_search.policies import (
     POLICIES,
     Policy,
@@ -35,14 +43,18 @@ __all__ = [
     "LEARNERS",
     "POLICIES",
     "Episode",
+    "EpisodeLearner",
     "FiniteDifference",
+    "FiniteDifferenceConfig",
     "LinearGaussianPolicy",
     "LinearSoftmaxPolicy",
     "LinearValueBaseline",
+    "LoopProgress",
     "MLPSoftmaxPolicy",
     "Policy",
     "PolicySearchLearner",
     "Reinforce",
+    "ReinforceConfig",
     "RunningMeanBaseline",
     "TabularSoftmaxPolicy",
     "discounted_returns",

@@ -16,12 +16,12 @@ import numpy as np
 from rlcore.policy_search.policies import (
     Features,
     _discrete_actions,
-    _positive_int,
     _Softmax,
     check_finite_parameters,
     observation_size,
     softmax,
 )
+from rlcore.validation import check_integer
 
 __all__ = ["LinearGaussianPolicy", "LinearSoftmaxPolicy"]
 
@@ -37,7 +37,7 @@ class _Linear:
     def _setup_features(
         self, observation_size: int, features: Features | None, one_hot: bool
     ) -> None:
-        self.observation_size = _positive_int(observation_size, "observation_size")
+        self.observation_size = check_integer(observation_size, "observation_size", minimum=1)
         self._features, self._one_hot = features, bool(one_hot)
         if features is not None:
             self.num_features = int(np.asarray(features(np.zeros(observation_size))).size)
@@ -96,7 +96,7 @@ class LinearSoftmaxPolicy(_Linear, _Softmax):
         one_hot: bool = False,
     ) -> None:
         self._setup_features(observation_size, features, one_hot)
-        self.num_actions = _positive_int(num_actions, "num_actions")
+        self.num_actions = check_integer(num_actions, "num_actions", minimum=1)
         self._theta = np.zeros((self.num_features, self.num_actions))
 
     @classmethod
@@ -153,7 +153,7 @@ class LinearGaussianPolicy(_Linear):
         log_std: float = 0.0,
     ) -> None:
         self._setup_features(observation_size, features, one_hot)
-        self.action_size = _positive_int(action_size, "action_size")
+        self.action_size = check_integer(action_size, "action_size", minimum=1)
         if not math.isfinite(log_std):
             raise ValueError(f"log_std must be finite; got {log_std!r}")
         self.initial_log_std = float(log_std)

@@ -22,13 +22,13 @@ import torch
 
 from rlcore.policy_search.policies import (
     _discrete_actions,
-    _positive_int,
     check_finite_parameters,
     observation_size,
     sample_categorical,
     softmax,
 )
 from rlcore.seeding import make_rng
+from rlcore.validation import check_integer
 
 __all__ = ["MLPSoftmaxPolicy"]
 
@@ -59,9 +59,9 @@ class MLPSoftmaxPolicy:
         output_scale: float = 0.01,
         seed: int = 0,
     ) -> None:
-        self.observation_size = _positive_int(observation_size, "observation_size")
-        self.num_actions = _positive_int(num_actions, "num_actions")
-        self.hidden_sizes = tuple(_positive_int(h, "hidden size") for h in hidden_sizes)
+        self.observation_size = check_integer(observation_size, "observation_size", minimum=1)
+        self.num_actions = check_integer(num_actions, "num_actions", minimum=1)
+        self.hidden_sizes = tuple(check_integer(h, "hidden size", minimum=1) for h in hidden_sizes)
         self.output_scale, self.seed = float(output_scale), int(seed)
         sizes = [self.observation_size, *self.hidden_sizes, self.num_actions]
         rng = make_rng(seed)

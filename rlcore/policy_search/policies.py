@@ -31,6 +31,8 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 import gymnasium as gym
 import numpy as np
 
+from rlcore.validation import check_integer
+
 __all__ = [
     "POLICIES",
     "Policy",
@@ -135,12 +137,6 @@ def check_finite_parameters(value: Any, size: int) -> np.ndarray:
     return array
 
 
-def _positive_int(value: Any, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be a positive integer; got {value!r}")
-    return int(value)
-
-
 def _discrete_actions(env: gym.Env[Any, Any], policy: str) -> int:
     space = env.action_space
     if not isinstance(space, gym.spaces.Discrete) or int(space.start) != 0:
@@ -241,8 +237,8 @@ class TabularSoftmaxPolicy(_Softmax):
     name: ClassVar[str] = "tabular_softmax"
 
     def __init__(self, num_states: int, num_actions: int) -> None:
-        self.num_states = _positive_int(num_states, "num_states")
-        self.num_actions = _positive_int(num_actions, "num_actions")
+        self.num_states = check_integer(num_states, "num_states", minimum=1)
+        self.num_actions = check_integer(num_actions, "num_actions", minimum=1)
         self._theta = np.zeros((self.num_states, self.num_actions))
 
     @classmethod

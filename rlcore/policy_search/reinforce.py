@@ -18,16 +18,27 @@ connectionist reinforcement learning"; Sutton and Barto (2018), section 13.3-13.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+import os
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 
+from rlcore.budget import Budget
 from rlcore.policy_search.baselines import BASELINES, RunningScale
-from rlcore.policy_search.loop import PolicySearchLearner, check_positive, discounted_returns
+from rlcore.policy_search.config import ReinforceConfig
+from rlcore.policy_search.loop import (
+    PolicySearchLearner,
+    discounted_returns,
+    rebuild_learner,
+    run_episodes,
+    save_learner,
+)
 from rlcore.policy_search.optimizers import OPTIMIZERS
+from rlcore.saving import load_file
+from rlcore.validation import check_integer
 
 __all__ = ["Episode", "Reinforce", "reinforce_gradient"]
 
@@ -70,54 +81,44 @@ class Reinforce(PolicySearchLearner):
 
     Args:
         env: a Gymnasium env.
-        policy: a policy object, a name in :data:`~rlcore.policy_search.POLICIES`, or
-            ``"auto"``: the MLP softmax (Box observations, needs torch), tabular softmax
-            (Discrete observations) or linear Gaussian (Box actions).
-        learning_rate: alpha. The defaults (0.01, Adam, one episode per update) solve
-            CartPole-v1 with the MLP policy (see bench/bench_policy_search.py).
-        gamma: the discount of the reward-to-go.
-        baseline: True or ``"running_mean"`` (a running mean of G_t per time step t),
-            ``"learned"`` (a linear state value fitted by least squares), False for none.
-        seed: fixes the run (env seeds, action draws, the MLP's initial weights).
-        episodes_per_update: N, the episodes in each gradient.
-        normalize_returns: divide advantages by the running std of the returns-to-go.
-        optimizer: ``"adam"`` or ``"sgd"`` (plain gradient ascent).
+        policy: a policy object or a name in :data:`~rlcore.policy_search.POLICIES`; None
+            takes ``config.policy``, whose ``"auto"`` is the MLP softmax (Box observations,
+            needs torch), tabular softmax (Discrete observations) or linear Gaussian (Box
+            actions).
+        seed: fixes the run: the env's first reset (``env_seed(seed)``), the actions and the
+            MLP's initial weights.
+        config: a :class:`~rlcore.policy_search.ReinforceConfig` (its defaults when None);
+            keyword ``settings`` override its fields (``learning_rate=0.05``). ``baseline``
+            also takes the older forms True (``"running_mean"``) and False (``"none"``).
+            ``config.policy`` ends up holding the policy's registered name.
 
     """
 
     algorithm: ClassVar[str] = "reinforce"
     auto_policy: ClassVar[str] = "mlp_softmax"
+    config_class: ClassVar[type[Any]] = ReinforceConfig
+    config: ReinforceConfig
 
     def __init__(
         self,
         env: gym.Env[Any, Any],
-        policy: Any = "auto",
+        policy: Any = None,
         *,
-        learning_rate: float = 0.01,
-        gamma: float = 0.99,
-        baseline: bool | str = True,
         seed: int = 0,
-        episodes_per_update: int = 1,
-        normalize_returns: bool = True,
-        optimizer: str = "adam",
+        config: ReinforceConfig | None = None,
+        **settings: Any,
     ) -> None:
-        super().__init__(env, policy, gamma=gamma, seed=seed)
-        self.learning_rate = check_positive(learning_rate, "learning_rate")
-        self.baseline_name = _baseline_name(baseline)
-        self.baseline = BASELINES[self.baseline_name](env) if self.baseline_name else None
-        self.episodes_per_update = check_positive(
-            episodes_per_update, "episodes_per_update", integer=True
-        )
-        self.normalize_returns = bool(normalize_returns)
-        if optimizer not in OPTIMIZERS:
-            raise ValueError(f"optimizer must be one of {sorted(OPTIMIZERS)}; got {optimizer!r}")
-        self.optimizer_name = optimizer
+        super().__init__(env, policy, seed=seed, config=config, **settings)
+        name = self.config.baseline
+        self.baseline = BASELINES[name](env) if name != "none" else None
         size = np.asarray(self.policy.parameters).size
-        self.optimizer = OPTIMIZERS[optimizer](size, learning_rate=self.learning_rate)
+        self.optimizer = OPTIMIZERS[self.config.optimizer](
+            size, learning_rate=self.config.learning_rate
+        )
         self.scale = RunningScale()
         self.num_updates = 0
         self.last_gradient = np.zeros(size)
-        self._batch: list[Episode] = []
+        self.batch: list[Episode] = []  # finished episodes not yet learned from
         self._trajectory: tuple[list[Any], list[Any], list[float]] = ([], [], [])
 
     def update(
@@ -142,10 +143,10 @@ class Reinforce(PolicySearchLearner):
             return {}
         episode = Episode(observations, actions, np.asarray(rewards, dtype=np.float64))
         self._trajectory = ([], [], [])
-        self._record(float(episode.rewards.sum()), len(rewards))
-        self._batch.append(episode)
+        self.progress.record(float(episode.rewards.sum()), len(rewards))
+        self.batch.append(episode)
         metrics = {"rollout/episode_return": self.episode_returns[-1]}
-        if len(self._batch) >= self.episodes_per_update:
+        if len(self.batch) >= self.config.episodes_per_update:
             metrics["train/gradient_norm"] = self._improve()
         return metrics
 
@@ -155,14 +156,15 @@ class Reinforce(PolicySearchLearner):
         if self.baseline is not None:
             baselines = [
                 self.baseline.values(e.observations, np.arange(e.rewards.size))
-                for e in self._batch
+                for e in self.batch
             ]
-        scale = self.scale.std if self.normalize_returns else 1.0
+        gamma = self.config.gamma
+        scale = self.scale.std if self.config.normalize_returns else 1.0
         gradient = reinforce_gradient(
-            self.policy, self._batch, self.gamma, baselines=baselines, scale=scale
+            self.policy, self.batch, gamma, baselines=baselines, scale=scale
         )
-        for episode in self._batch:
-            returns = discounted_returns(episode.rewards, self.gamma)
+        for episode in self.batch:
+            returns = discounted_returns(episode.rewards, gamma)
             self.scale.update(returns)
             if self.baseline is not None:
                 self.baseline.update(episode.observations, np.arange(returns.size), returns)
@@ -170,13 +172,35 @@ class Reinforce(PolicySearchLearner):
         self.policy.parameters = self.optimizer.step(theta, gradient)
         self.last_gradient = gradient
         self.num_updates += 1
-        self._batch = []
+        self.batch = []
         return float(np.linalg.norm(gradient))
 
-    def _episode(self) -> None:
-        """Act -> step -> update, from a seeded reset to the episode's end."""
+    def learn(
+        self,
+        total_steps: int | None = None,
+        *,
+        episodes: int | None = None,
+        callback: Callable[[Any], Any] | None = None,
+        progress: bool = False,
+    ) -> Reinforce:
+        """Run whole episodes, learning after every ``episodes_per_update`` of them.
+
+        ``total_steps``: run episodes until the first episode end at or after
+        ``total_steps`` more environment steps; the steps past it count toward the next
+        call's ``total_steps``, so ``learn(a); learn(b)`` runs what ``learn(a + b)`` runs.
+        ``episodes``: stop after that many more episodes (a batch may be left part full;
+        the next call fills it). With both, whichever comes first. ``callback(learner)``
+        runs before the first episode and at the end of each episode in which one of its
+        points (``every`` steps, ``every_episodes`` episodes) was reached; returning False
+        stops.
+        """
+        run_episodes(self, Budget.of(total_steps, episodes), callback, progress)
+        return self
+
+    def run_episode(self) -> None:
+        """Act -> step -> update, from a reset to the episode's end."""
         self._trajectory = ([], [], [])
-        observation = self.reset_episode(len(self.episode_returns))
+        observation = self.reset_env()
         step, to_env = self.env.step, self.env_action
         while True:
             action = self.act(observation)
@@ -188,53 +212,42 @@ class Reinforce(PolicySearchLearner):
                 return
             observation = next_observation
 
-    def hyperparameters(self) -> dict[str, Any]:
-        """Constructor keyword arguments, for saving."""
-        return {
-            **super().hyperparameters(),
-            "learning_rate": self.learning_rate,
-            "baseline": self.baseline_name or False,
-            "episodes_per_update": self.episodes_per_update,
-            "normalize_returns": self.normalize_returns,
-            "optimizer": self.optimizer_name,
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write theta, the optimizer, baseline, scale, batch and generators, atomically."""
+        optimizer_arrays, optimizer_state = self.optimizer.state()
+        arrays = {f"optimizer/{k}": v for k, v in optimizer_arrays.items()}
+        if self.baseline is not None:
+            arrays.update({f"baseline/{k}": v for k, v in self.baseline.state().items()})
+        arrays["last_gradient"] = self.last_gradient
+        arrays.update(_batch_arrays(self.batch))
+        state = {
+            "optimizer": optimizer_state,
+            "scale": self.scale.state(),
+            "num_updates": self.num_updates,
         }
+        save_learner(self, path, arrays=arrays, state=state)
 
-    def _state_arrays(self) -> dict[str, np.ndarray]:
-        arrays, _ = self.optimizer.state()
-        saved = {f"optimizer/{k}": v for k, v in arrays.items()}
-        if self.baseline is not None:
-            saved.update({f"baseline/{k}": v for k, v in self.baseline.state().items()})
-        saved["last_gradient"] = self.last_gradient
-        saved.update(_batch_arrays(self._batch))
-        return saved
+    @classmethod
+    def load(cls, path: str | os.PathLike[str], env: gym.Env[Any, Any] | None = None) -> Reinforce:
+        """Rebuild a learner saved by :meth:`save`, ready to go on learning exactly.
 
-    def _state_metadata(self) -> dict[str, Any]:
-        _, state = self.optimizer.state()
-        return {"optimizer": state, "scale": self.scale.state(), "num_updates": self.num_updates}
-
-    def _restore(self, arrays: dict[str, np.ndarray], metadata: dict[str, Any]) -> None:
-        def group(prefix: str) -> dict[str, np.ndarray]:
-            return {k[len(prefix) :]: v for k, v in arrays.items() if k.startswith(prefix)}
-
-        self.optimizer.restore(group("optimizer/"), metadata["optimizer"])
-        if self.baseline is not None:
-            self.baseline.restore(group("baseline/"))
-        self.scale.restore(metadata["scale"])
-        self.num_updates = int(metadata["num_updates"])
-        self.last_gradient = arrays["last_gradient"].copy()
-        self._batch = _batch_from_arrays(arrays, self.env.action_space)
-
-
-def _baseline_name(baseline: bool | str | None) -> str | None:
-    if baseline is True:
-        return "running_mean"
-    if baseline is False or baseline is None:
-        return None
-    if baseline not in BASELINES:
-        raise ValueError(
-            f"baseline must be True, False or one of {sorted(BASELINES)}; got {baseline!r}"
-        )
-    return str(baseline)
+        Without ``env``, the file's registered env id is made; the policy is sized by the
+        env (see :func:`~rlcore.policy_search.loop.rebuild_learner`).
+        """
+        saved = load_file(path, learner=cls.__name__)
+        with saved.reading():
+            learner = rebuild_learner(cls, saved, env)
+            state = saved.state
+            learner.optimizer.restore(saved.arrays_under("optimizer/"), state["optimizer"])
+            if learner.baseline is not None:
+                learner.baseline.restore(saved.arrays_under("baseline/"))
+            learner.scale.restore(state["scale"])
+            learner.num_updates = check_integer(state["num_updates"], "num_updates", 0)
+            learner.last_gradient = saved.array(
+                "last_gradient", shape=learner.last_gradient.shape, kind="f"
+            ).copy()
+            learner.batch = _batch_from_arrays(saved.arrays, learner.env.action_space)
+        return learner
 
 
 def _batch_arrays(batch: list[Episode]) -> dict[str, np.ndarray]:

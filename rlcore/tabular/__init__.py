@@ -16,6 +16,12 @@ from rlcore.schedules import (
     parse_schedule,
 )
 from rlcore.tabular.batched import BatchedResult, run_batched
+from rlcore.tabular.config import (
+    ExpectedSarsaConfig,
+    QLearningConfig,
+    SarsaConfig,
+    TabularConfig,
+)
 from rlcore.tabular.learners import LEARNERS, ExpectedSarsa, QLearning, Sarsa, TabularLearner
 from rlcore.tabular.updates import (
     expected_sarsa_update,
@@ -30,14 +36,18 @@ __all__ = [
     "Constant",
     "EpsilonGreedy",
     "ExpectedSarsa",
+    "ExpectedSarsaConfig",
     "Exponential",
     "Greedy",
     "Linear",
     "QLearning",
+    "QLearningConfig",
     "Sarsa",
+    "SarsaConfig",
     "Softmax",
     "StopReason",
     "StoppingRules",
+    "TabularConfig",
     "TabularLearner",
     "VisitCount",
     "expected_sarsa_update",

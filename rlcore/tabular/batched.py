@@ -2,17 +2,19 @@
 
 :func:`run_batched` keeps the N runs in arrays (Q-tables and visit counts (N, S, A),
 states, episode counters) and advances them with a kernel compiled by Numba
-(:mod:`rlcore.tabular.kernel`), a chunk of steps per call. Seed i of the batch is exactly
-the single run ``QLearning(env, ..., seed=seeds[i]).learn(total_steps)``: the same streams
+(:mod:`rlcore.tabular.kernel`), a chunk of steps per call. It takes the learners'
+configuration (:class:`~rlcore.tabular.config.TabularConfig`, as ``config=`` or as its
+fields), and seed i of the batch is exactly the single run
+``QLearning(env, config=config, seed=seeds[i]).learn(total_steps)``: the same streams
 (the exploration stream and the env generator that the first ``reset(seed=...)`` makes,
 see :mod:`rlcore.tabular.learners`), consumed in the same order, with the same arithmetic.
 So for every seed, not only for N = 1, the batch gives bit for bit the single run's
 Q-table, visit counts and episode returns and lengths (tested for Q-learning, SARSA and
 expected SARSA, constant and scheduled rates, 2 to 10 actions).
 
-The kernel is compiled on first use for each learner and number of actions (about a
-second each) and cached on disk (Numba's ``cache=True``: in the package's ``__pycache__``,
-or Numba's user cache folder where that is read-only); later processes load it.
+The kernel is compiled on first use for each learner and number of actions and cached on
+disk (Numba's ``cache=True``: in the package's ``__pycache__``, or Numba's user cache
+folder where that is read-only); later processes load it.
 
 Supported: epsilon-greedy (constant or scheduled epsilon) and greedy exploration, every
 learning-rate schedule; the env is an rlcore TabularEnv (its ``max_episode_steps`` is kept)
@@ -34,13 +36,16 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from rlcore.configuration import build_config
 from rlcore.envs import TabularEnv
-from rlcore.exploration import EpsilonGreedy, Greedy, as_exploration
+from rlcore.exploration import EpsilonGreedy
 from rlcore.mdp import TabularMDP, value_iteration
-from rlcore.schedules import Constant, Schedule, VisitCount, as_schedule
-from rlcore.seeding import make_rng, spawn_seeds
-from rlcore.tabular.learners import LEARNERS, TabularLearner
+from rlcore.schedules import Constant, Schedule, VisitCount
+from rlcore.seeding import env_seed, make_rng
+from rlcore.tabular.config import TabularConfig, exploration_settings
+from rlcore.tabular.learners import LEARNERS, TabularLearner, explore_seed
 from rlcore.tabular.simulator import TabularSimulator, fast_path_env
+from rlcore.validation import check_integer, check_number
 
 __all__ = ["BatchedResult", "run_batched"]
 
@@ -177,9 +182,8 @@ class _Batch:
         self.kernel = compiled_kernel(algorithm, mdp.num_actions)
         self.chunk = int(np.clip(EPISODE_RECORDS // num_seeds, 1, 1024))  # steps per call
         block = int(np.clip(STREAM_UNIFORMS // num_seeds, 8, 4096))
-        pairs = [spawn_seeds(int(seed), 2) for seed in seeds]
-        self.explore = SeedStreams([make_rng(explore) for explore, _ in pairs], block)
-        self.env = SeedStreams([make_rng(env_seed) for _, env_seed in pairs], block)
+        self.explore = SeedStreams([make_rng(explore_seed(int(seed))) for seed in seeds], block)
+        self.env = SeedStreams([make_rng(env_seed(int(seed))) for seed in seeds], block)
         self.q = np.full((num_seeds, mdp.num_states, mdp.num_actions), float(q_init))
         self.visits = np.zeros(self.q.shape, dtype=np.int64)
         initial_cumulative = self.model[-1]
@@ -265,46 +269,48 @@ def run_batched(
     seeds: int | Sequence[int],
     total_steps: int,
     learner: str | type[TabularLearner] = "q_learning",
-    learning_rate: float | Schedule = 0.1,
-    gamma: float = 0.99,
-    epsilon: float | Schedule = 0.1,
-    q_init: float = 0.0,
-    exploration: EpsilonGreedy | Greedy | None = None,
+    config: TabularConfig | None = None,
     eval_every: int | None = None,
     epsilon_optimal: float = 0.01,
+    **settings: Any,
 ) -> BatchedResult:
     """Run ``total_steps`` steps of N seeds of one learner at once (see the module docstring).
 
     ``seeds``: a count N (seeds 0..N-1) or the seeds themselves. ``learner``: a name of
-    :data:`~rlcore.tabular.learners.LEARNERS` or the class. ``eval_every``: record every
-    seed's exact gap every that many steps (and at step 0), against the MDP solved at
-    ``gamma``; ``epsilon_optimal`` sets the first-epsilon-optimal threshold.
+    :data:`~rlcore.tabular.learners.LEARNERS` or the class. ``config`` and ``**settings``:
+    the learner's configuration, exactly as its constructor takes them
+    (:class:`~rlcore.tabular.config.TabularConfig`; ``exploration`` must be epsilon-greedy
+    or greedy, and ``fast`` changes nothing: every seed samples the model, which gives the
+    single run's trajectory either way). ``eval_every``: record every seed's exact gap
+    every that many steps (and at step 0), against the MDP solved at ``gamma``;
+    ``epsilon_optimal`` sets the first-epsilon-optimal threshold.
     """
     algorithm = _algorithm(learner)
+    options = build_config(TabularConfig, config, exploration_settings(settings), "run_batched")
     mdp, limit = _model_source(env)
     seed_array = _seed_list(seeds)
-    if isinstance(total_steps, bool) or not isinstance(total_steps, int) or total_steps < 0:
-        raise ValueError(f"total_steps must be a non-negative integer; got {total_steps!r}")
-    if eval_every is not None and (isinstance(eval_every, bool) or eval_every < 1):
-        raise ValueError(f"eval_every must be a positive integer; got {eval_every!r}")
-    schedule = as_schedule(learning_rate, "learning_rate", 0.0, 1.0)
-    strategy = as_exploration(exploration if exploration is not None else epsilon)
-    if not isinstance(strategy, (EpsilonGreedy, Greedy)):
+    check_integer(total_steps, "total_steps", minimum=0)
+    if eval_every is not None:
+        check_integer(eval_every, "eval_every", minimum=1)
+    check_number(epsilon_optimal, "epsilon_optimal", low=0.0)
+    if options.exploration not in ("epsilon_greedy", "greedy"):
         raise ValueError(
-            f"run_batched supports epsilon-greedy and greedy exploration; got {strategy!r}"
+            "run_batched supports epsilon-greedy and greedy exploration; got "
+            f"{options.exploration!r}"
         )
+    schedule = options.learning_rate_schedule()
+    strategy = options.exploration_strategy()
     epsilon_schedule = strategy.epsilon if isinstance(strategy, EpsilonGreedy) else Constant(0.0)
-    if not 0.0 <= gamma <= 1.0:
-        raise ValueError(f"gamma must be in [0, 1]; got {gamma!r}")
-    batch = _Batch(mdp, limit, seed_array, algorithm, q_init)
+    gamma = options.gamma
+    batch = _Batch(mdp, limit, seed_array, algorithm, options.q_init)
     gaps = _Gaps(mdp, gamma, epsilon_optimal) if eval_every is not None else None
     episodes_at: list[np.ndarray] = []
     if gaps is not None:
         for target in range(0, total_steps + 1, eval_every):  # type: ignore[arg-type]
-            batch.advance(target, schedule, epsilon_schedule, float(gamma))
+            batch.advance(target, schedule, epsilon_schedule, gamma)
             gaps.record(target, batch.q.argmax(axis=2))
             episodes_at.append(batch.episodes.copy())
-    batch.advance(total_steps, schedule, epsilon_schedule, float(gamma))
+    batch.advance(total_steps, schedule, epsilon_schedule, gamma)
     return _result(batch, seed_array, mdp, total_steps, gaps, episodes_at)
 
 

@@ -3,8 +3,9 @@
 A checkpoint holds everything a run needs to go on exactly as if it had never stopped: the
 Q-table, the visit counts (the position of visit-count schedules), the step count (the
 position of step schedules), the episode statistics, the exploration stream's generator
-state and position, the env generator's state and the episode in progress. Loading runs no
-code from the file.
+state and position, the env generator's state and the episode in progress. Its
+configuration is ``{"seed": seed, **config_to_dict(config)}``. Loading runs no code from
+the file and builds only the learner classes its caller names.
 
 An episode in progress is put back into the env when the env is an rlcore TabularEnv
 (``reset(options={"state": s})``) or a Gymnasium toy-text env (its ``s`` attribute), and a
@@ -14,38 +15,49 @@ An episode in progress is put back into the env when the env is an rlcore Tabula
 from __future__ import annotations
 
 import os
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable, Mapping
+from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
 
+from rlcore.configuration import config_from_dict, config_to_dict, describe
 from rlcore.envs import TabularEnv, env_for_file
-from rlcore.exploration import exploration_from_dict
 from rlcore.saving import SavedFile, load_file, save_file
-from rlcore.schedules import schedule_from_dict
 from rlcore.seeding import generator_from_state, generator_state
+from rlcore.tabular.config import TabularConfig
+from rlcore.tabular.loop import LoopLearner
 from rlcore.tabular.streams import UniformStream
 
-if TYPE_CHECKING:
-    from rlcore.tabular.learners import TabularLearner
-
-__all__ = ["load_learner", "save_learner"]
+__all__ = ["SavedLearner", "load_learner", "save_learner"]
 
 
-def _env_snapshot(learner: TabularLearner) -> dict[str, Any] | None:
-    if not learner._env_seeded:
+class SavedLearner(LoopLearner, Protocol):
+    """What saving and loading need of a tabular learner, beyond the loop's needs."""
+
+    num_states: int
+
+    @property
+    def config(self) -> TabularConfig:
+        """The hyperparameters."""
+
+
+def _env_snapshot(learner: SavedLearner) -> dict[str, Any] | None:
+    progress = learner.progress
+    if not progress.env_seeded:
         return None
-    if learner._simulator is not None:
-        return learner._simulator.snapshot()
+    if learner.simulator is not None:
+        return learner.simulator.snapshot()
     return {
         "rng": generator_state(learner.env.unwrapped.np_random),
-        "state": learner._observation,
-        "elapsed": learner._episode_length,
+        "state": progress.observation,
+        "elapsed": progress.episode_length,
     }
 
 
-def save_learner(learner: TabularLearner, path: str | os.PathLike[str]) -> None:
+def save_learner(learner: SavedLearner, path: str | os.PathLike[str]) -> None:
     """Write ``learner`` to ``path`` (see the module docstring)."""
+    progress = learner.progress
     arrays = {
         "q_values": learner.q_values,
         "visits": learner.visits,
@@ -54,38 +66,47 @@ def save_learner(learner: TabularLearner, path: str | os.PathLike[str]) -> None:
     }
     state = {
         "num_timesteps": learner.num_timesteps,
-        "stream": learner._stream.state(),
-        "env_seeded": learner._env_seeded,
+        "stream": learner.explore_stream.state(),
+        "env_seeded": progress.env_seeded,
         "env": _env_snapshot(learner),
         "episode": {
-            "observation": learner._observation,
-            "return": learner._episode_return,
-            "length": learner._episode_length,
-            "pending": list(learner._pending),
+            "observation": progress.observation,
+            "return": progress.episode_return,
+            "length": progress.episode_length,
+            "pending": list(progress.pending),
         },
     }
     save_file(
         path,
         arrays,
         learner=type(learner).__name__,
-        config=learner.hyperparameters(),
+        config={"seed": learner.seed, **config_to_dict(learner.config)},
         state=state,
         env=learner.env,
     )
 
 
 def load_learner(
-    cls: type[TabularLearner], path: str | os.PathLike[str], env: gym.Env[Any, Any] | None
-) -> TabularLearner:
-    """Rebuild a learner saved by :func:`save_learner`, ready to go on learning."""
-    from rlcore.tabular.learners import LEARNERS
+    classes: Mapping[str, Callable[..., SavedLearner]],
+    path: str | os.PathLike[str],
+    env: gym.Env[Any, Any] | None,
+) -> Any:
+    """Rebuild a learner saved by :func:`save_learner`, ready to go on learning.
 
-    classes = {c.__name__: c for c in LEARNERS.values()}
-    wanted = tuple(classes) if cls.__name__ == "TabularLearner" else cls.__name__
+    ``classes``: the learner classes the file may hold, by name (the file's ``class`` picks
+    one; any other name is refused).
+    """
+    wanted = next(iter(classes)) if len(classes) == 1 else tuple(classes)
     saved = load_file(path, learner=wanted)
     env = env_for_file(saved, env)
     with saved.reading():
-        learner = _construct(classes[saved.learner], env, saved.config)
+        settings = dict(saved.config)
+        seed = settings.pop("seed")
+        missing = [info.name for info in describe(TabularConfig) if info.name not in settings]
+        if missing:  # every setting is written, so a file without one is not ours
+            raise KeyError(missing[0])
+        config = config_from_dict(TabularConfig, settings, owner=saved.learner)
+        learner = classes[saved.learner](env, seed=seed, config=config)
         shape = learner.q_values.shape
         learner.q_values[...] = saved.array("q_values", shape=shape, kind="f")
         learner.visits[...] = saved.array("visits", shape=shape, kind="iu")
@@ -94,7 +115,7 @@ def load_learner(
         learner.episode_returns = returns.tolist()
         learner.episode_lengths = lengths.tolist()
         learner.num_timesteps = _count(saved.state["num_timesteps"], "num_timesteps")
-        learner._stream = UniformStream.from_state(saved.state["stream"])
+        learner.explore_stream = UniformStream.from_state(saved.state["stream"])
         _restore_episode(learner, saved)
     return learner
 
@@ -108,43 +129,39 @@ def _count(value: Any, name: str, high: int | None = None) -> int:
     return value
 
 
-def _construct(
-    learner_class: type[TabularLearner], env: gym.Env[Any, Any], hyper: dict[str, Any]
-) -> TabularLearner:
-    return learner_class(
-        env,
-        learning_rate=schedule_from_dict(hyper["learning_rate"]),
-        gamma=hyper["gamma"],
-        exploration=exploration_from_dict(hyper["exploration"]),
-        q_init=hyper["q_init"],
-        seed=hyper["seed"],
-        fast=hyper["fast"],
-    )
-
-
-def _restore_episode(learner: TabularLearner, saved: SavedFile) -> None:
+def _restore_episode(learner: SavedLearner, saved: SavedFile) -> None:
     episode, snapshot = saved.state["episode"], saved.state["env"]
-    learner._env_seeded = bool(saved.state["env_seeded"])
+    progress = learner.progress
+    progress.env_seeded = bool(saved.state["env_seeded"])
     observation = episode["observation"]
-    learner._observation = (
+    progress.observation = (
         None if observation is None else _count(observation, "state", learner.num_states)
     )
-    learner._episode_return = float(episode["return"])
-    learner._episode_length = _count(episode["length"], "episode length")
+    progress.episode_return = float(episode["return"])
+    progress.episode_length = _count(episode["length"], "episode length")
     state, action = (int(value) for value in episode["pending"])
     if not (-1 <= state < learner.num_states and -1 <= action < learner.num_actions):
         raise ValueError(f"the pending step {episode['pending']!r} is outside the env's spaces")
-    learner._pending = (state, action)
+    progress.pending = (state, action)
     if snapshot is None:
         return
     _count(snapshot["state"] if snapshot["state"] is not None else 0, "state", learner.num_states)
-    in_episode = learner._observation is not None
-    if learner._simulator is not None:
-        learner._simulator.restore(snapshot, in_episode)
+    in_episode = progress.observation is not None
+    if learner.simulator is not None:
+        learner.simulator.restore(snapshot, in_episode)
         return
     if in_episode and not _place(learner.env, int(snapshot["state"]), int(snapshot["elapsed"])):
-        learner._observation = None  # this env cannot be put back mid-episode: start anew
+        progress.observation = None  # this env cannot be put back mid-episode: start anew
     learner.env.unwrapped.np_random = generator_from_state(snapshot["rng"])
+
+
+#: The attribute in which each kind of env layer counts the steps into its episode. Neither
+#: offers a public way to set it, which resuming in the middle of an episode must do; this
+#: table is the one place that names them.
+_STEP_COUNTERS: tuple[tuple[type, str], ...] = (
+    (gym.wrappers.TimeLimit, "_elapsed_steps"),
+    (TabularEnv, "_elapsed"),
+)
 
 
 def _place(env: gym.Env[Any, Any], state: int, elapsed: int) -> bool:
@@ -152,15 +169,15 @@ def _place(env: gym.Env[Any, Any], state: int, elapsed: int) -> bool:
     unwrapped: Any = env.unwrapped
     if isinstance(unwrapped, TabularEnv):
         env.reset(options={"state": state})
-        unwrapped._elapsed = elapsed  # the env's own time limit counter
     elif hasattr(unwrapped, "P") and hasattr(unwrapped, "initial_state_distrib"):  # toy text
         env.reset()  # the generator it draws from is replaced right after
         unwrapped.s = state
     else:
         return False
-    current: Any = env
-    while isinstance(current, gym.Wrapper):
-        if isinstance(current, gym.wrappers.TimeLimit):
-            setattr(current, "_elapsed_steps", elapsed)  # noqa: B010 - the wrapper's counter
-        current = current.env
+    layer: Any = env
+    while layer is not None:
+        for kind, counter in _STEP_COUNTERS:
+            if isinstance(layer, kind):
+                setattr(layer, counter, elapsed)
+        layer = layer.env if isinstance(layer, gym.Wrapper) else None
     return True

@@ -25,8 +25,7 @@ which makes each batched seed bit-identical to its single run:
 
 Indices in the loop are cast to unsigned (:func:`_u`), which spares every array access
 Numba's negative-index wraparound; greedy ties are resolved by a table lookup (:data:`TIES`)
-instead of a loop whose exit the CPU cannot predict. Both were measured (bench_tabular.py):
-together with the constant learner and A they took a step from 58 to 22 ns.
+instead of a loop whose exit the CPU cannot predict (docs/tabular.md gives the timings).
 """
 
 from __future__ import annotations

@@ -11,65 +11,62 @@ where the bootstrap value V(s') is max_a' Q(s', a') for Q-learning, Q(s', a') wi
 next action taken for SARSA, and sum_a' pi(a' | s') Q(s', a') for expected SARSA.
 Termination stops the bootstrap; truncation (a time limit) does not.
 
-Randomness: one ``seed`` fixes a run. It is split (``spawn_seeds(seed, 2)``) into the
-exploration stream (two uniforms per action choice, see :func:`~rlcore.exploration.choose`)
-and the seed given to the env's first ``reset``; later episodes continue the env's generator.
+The hyperparameters are one :class:`~rlcore.tabular.config.TabularConfig` (``config``),
+the only place their defaults are declared.
 
-The discount: ``gamma`` is the learner's own (0.99 by default, as API.md fixes), whatever
-``env.mdp.gamma`` says. Exact diagnostics (:class:`rlcore.evaluation.ExactDiagnostics`)
-score the learner against the MDP solved at the learner's gamma, the problem it solves.
+Randomness: one ``seed`` fixes a run. Child 0 of ``spawn_seeds(seed, ...)`` seeds the
+exploration stream (two uniforms per action choice, see :func:`~rlcore.exploration.choose`);
+the env's first ``reset`` gets :func:`rlcore.seeding.env_seed` of it, and later episodes
+continue the env's generator.
+
+The discount: ``gamma`` is the learner's own, whatever ``env.mdp.gamma`` says. Exact
+diagnostics (:class:`rlcore.evaluation.ExactDiagnostics`) score the learner against the MDP
+solved at the learner's gamma, the problem it solves.
 """
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Callable
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 
-from rlcore.budget import StoppingRules, StopReason
-from rlcore.exploration import Exploration, as_exploration, choose, strategy_probabilities
+from rlcore.budget import Budget, StoppingRules, StopReason
+from rlcore.configuration import build_config, config_from_dict
+from rlcore.exploration import Exploration, choose, strategy_probabilities
 from rlcore.mdp import greedy_policy
-from rlcore.schedules import Constant, Schedule, as_schedule
+from rlcore.schedules import Schedule
 from rlcore.seeding import spawn_seeds
+from rlcore.tabular.checkpoint import load_learner, save_learner
+from rlcore.tabular.config import TabularConfig, exploration_settings
+from rlcore.tabular.loop import EpisodeProgress, run_loop
 from rlcore.tabular.simulator import TabularSimulator, fast_path_env
 from rlcore.tabular.streams import UniformStream
 from rlcore.tabular.updates import expected_value, td_update
-from rlcore.validation import check_discrete, check_env
+from rlcore.validation import check_discrete, check_discrete_spaces, check_seed
 
-__all__ = ["ExpectedSarsa", "QLearning", "Sarsa", "TabularLearner", "check_tabular_spaces"]
+__all__ = [
+    "EXPLORE_CHILD",
+    "LEARNERS",
+    "ExpectedSarsa",
+    "QLearning",
+    "Sarsa",
+    "TabularLearner",
+    "explore_seed",
+]
 
-
-def check_tabular_spaces(env: gym.Env[Any, Any], learner: str) -> tuple[int, int]:
-    """(S, A) of an env with Discrete observation and action spaces starting at 0, or raise."""
-    check_env(env, learner)
-    spaces = {"observation": env.observation_space, "action": env.action_space}
-    for what, space in spaces.items():
-        if not isinstance(space, gym.spaces.Discrete):
-            raise ValueError(
-                f"{learner} is a tabular learner: it needs a Discrete {what} space; got {space}. "
-                "Discretise the env or use a function-approximation learner (rlcore.deep)."
-            )
-        if int(space.start) != 0:
-            raise ValueError(f"{learner} needs a Discrete {what} space starting at 0; got {space}")
-    return int(spaces["observation"].n), int(spaces["action"].n)  # type: ignore[attr-defined]
+#: The child of ``spawn_seeds(seed, ...)`` that seeds the exploration stream.
+EXPLORE_CHILD = 0
 
 
-def _check_number(value: Any, name: str, low: float, high: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a number; got {value!r}")
-    if not (low <= float(value) <= high) or math.isnan(float(value)):
-        raise ValueError(f"{name} must be in [{low:g}, {high:g}]; got {value!r}")
-    return float(value)
+def explore_seed(seed: int) -> int:
+    """The seed of a learner's exploration stream: child :data:`EXPLORE_CHILD` of ``seed``.
 
-
-def _check_seed(seed: Any) -> int:
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer; got {seed!r}")
-    return int(seed)
+    (Child :data:`rlcore.seeding.ENV_CHILD` seeds the env: :func:`rlcore.seeding.env_seed`.)
+    """
+    return spawn_seeds(seed, EXPLORE_CHILD + 1)[EXPLORE_CHILD]
 
 
 class TabularLearner:
@@ -77,16 +74,23 @@ class TabularLearner:
 
     Args:
         env: a Gymnasium env with Discrete observation and action spaces.
-        learning_rate: alpha in [0, 1], a number or a schedule (e.g. ``VisitCount(0.8)``).
-        gamma: the discount in [0, 1].
-        epsilon: epsilon-greedy's epsilon in [0, 1], a number or a schedule.
-        q_init: the initial Q-value of every pair (0, as in the chapter; large is optimistic).
         seed: fixes the whole run (exploration and the env's first reset).
-        exploration: another strategy (``Greedy()``, ``Softmax(temperature)``); replaces
-            ``epsilon`` when given.
-        fast: sample an rlcore TabularEnv's model directly (:mod:`rlcore.tabular.simulator`),
-            which gives the same trajectory as ``env.step``, faster; False always uses
-            ``env.step``.
+        config: a :class:`~rlcore.tabular.config.TabularConfig` (its defaults when None).
+        **settings: fields of the configuration, replacing ``config``'s
+            (``learning_rate``, ``gamma``, ``epsilon``, ``exploration``, ``temperature``,
+            ``q_init``, ``fast``). ``exploration`` may also be a strategy object
+            (``Greedy()``, ``Softmax(temperature)``, ``EpsilonGreedy(epsilon)``).
+
+    Attributes:
+        config: the :class:`~rlcore.tabular.config.TabularConfig` (read-only).
+        q_values: the (S, A) table (alias ``q``); ``visits``: the (S, A) update counts.
+        num_timesteps: the steps learned from so far.
+        episode_returns: the undiscounted return of every finished episode (and
+            ``episode_lengths`` their lengths).
+        progress: the episode in progress (:class:`~rlcore.tabular.loop.EpisodeProgress`).
+        explore_stream: the uniforms exploration draws from.
+        simulator: the fast path's sampler of a TabularEnv, or None.
+        last_stop: why the last ``learn`` returned.
 
     """
 
@@ -96,41 +100,54 @@ class TabularLearner:
         self,
         env: gym.Env[Any, Any],
         *,
-        learning_rate: float | Schedule = 0.1,
-        gamma: float = 0.99,
-        epsilon: float | Schedule = 0.1,
-        q_init: float = 0.0,
         seed: int = 0,
-        exploration: Exploration | None = None,
-        fast: bool = True,
+        config: TabularConfig | None = None,
+        **settings: Any,
     ) -> None:
-        self.num_states, self.num_actions = check_tabular_spaces(env, type(self).__name__)
+        self.num_states, self.num_actions = check_discrete_spaces(env, type(self).__name__)
         self.env = env
-        self.learning_rate: Schedule = as_schedule(learning_rate, "learning_rate", 0.0, 1.0)
-        self.gamma = _check_number(gamma, "gamma", 0.0, 1.0)
-        self.exploration: Exploration = as_exploration(
-            exploration if exploration is not None else epsilon
+        self._config: TabularConfig = build_config(
+            TabularConfig, config, exploration_settings(settings), type(self).__name__
         )
-        self.q_init = _check_number(q_init, "q_init", -math.inf, math.inf)
-        if not math.isfinite(self.q_init):
-            raise ValueError(f"q_init must be finite; got {q_init!r}")
-        self.seed = _check_seed(seed)
-        explore_seed, self._env_seed = spawn_seeds(self.seed, 2)
-        self._stream = UniformStream.from_seed(explore_seed)
-        self.q_values = np.full((self.num_states, self.num_actions), self.q_init)
+        self._learning_rate = self._config.learning_rate_schedule()
+        self._exploration = self._config.exploration_strategy()
+        self.seed = check_seed(seed)
+        self.explore_stream = UniformStream.from_seed(explore_seed(self.seed))
+        self.q_values = np.full((self.num_states, self.num_actions), self._config.q_init)
         self.visits = np.zeros((self.num_states, self.num_actions), dtype=np.int64)
         self.num_timesteps = 0
         self.episode_returns: list[float] = []
         self.episode_lengths: list[int] = []
         self.last_stop: StopReason | None = None
-        self._fast = bool(fast)
-        base = fast_path_env(env) if fast else None
-        self._simulator = TabularSimulator(base) if base is not None else None
-        self._env_seeded = False
-        self._observation: int | None = None  # the state of the episode in progress, if any
-        self._episode_return = 0.0
-        self._episode_length = 0
-        self._pending = (-1, -1)  # SARSA: (state, action) chosen ahead in the last update
+        self.progress = EpisodeProgress()
+        base = fast_path_env(env) if self._config.fast else None
+        self.simulator = TabularSimulator(base) if base is not None else None
+
+    # -- the configuration, read-only -----------------------------------------------------
+    @property
+    def config(self) -> TabularConfig:
+        """The hyperparameters (frozen; build a new learner to change them)."""
+        return self._config
+
+    @property
+    def learning_rate(self) -> Schedule:
+        """The learning rate alpha as a schedule (``config.learning_rate``)."""
+        return self._learning_rate
+
+    @property
+    def exploration(self) -> Exploration:
+        """The exploration strategy ``config`` names."""
+        return self._exploration
+
+    @property
+    def gamma(self) -> float:
+        """The discount (``config.gamma``)."""
+        return self._config.gamma
+
+    @property
+    def q_init(self) -> float:
+        """The initial Q-value (``config.q_init``)."""
+        return self._config.q_init
 
     @property
     def q(self) -> np.ndarray:
@@ -140,18 +157,18 @@ class TabularLearner:
     @property
     def fast_path(self) -> bool:
         """Whether ``learn`` samples the TabularEnv's model directly."""
-        return self._simulator is not None
+        return self.simulator is not None
 
     # -- acting -------------------------------------------------------------------------
     def act(self, state: Any) -> int:
         """The exploring action in ``state`` (epsilon-greedy by default, ties at random)."""
         state = check_discrete(state, self.env.observation_space, "state")
-        pending_state, pending_action = self._pending
+        pending_state, pending_action = self.progress.pending
         if pending_state == state and pending_action >= 0:
-            self._pending = (-1, -1)
+            self.progress.pending = (-1, -1)
             return pending_action
         row = self.q_values[state].tolist()
-        return choose(self.exploration, row, self.num_timesteps, *self._stream.pair())
+        return choose(self._exploration, row, self.num_timesteps, *self.explore_stream.pair())
 
     def predict(self, state: Any) -> int:
         """The greedy action in ``state``, ties toward the lowest action (deterministic)."""
@@ -163,12 +180,13 @@ class TabularLearner:
         return greedy_policy(self.q_values)
 
     # -- learning -----------------------------------------------------------------------
-    def _bootstrap(self, next_row: list[float], step: int) -> tuple[float, int]:
-        """(V(s'), next action chosen ahead or -1) for a non-terminal s'; the target rule."""
-        raise NotImplementedError
+    def bootstrap(self, next_row: list[float], step: int) -> tuple[float, int]:
+        """(V(s'), next action chosen ahead or -1) for a non-terminal s': the target rule.
 
-    def _alpha(self, visits: int) -> float:
-        return self.learning_rate(self.num_timesteps, visits)
+        ``next_row`` is Q(s', .) as a list, ``step`` the step count after this update (the
+        position of the exploration schedule for the choice ahead).
+        """
+        raise NotImplementedError
 
     def update(
         self, state: Any, action: Any, reward: float, next_state: Any, terminated: bool
@@ -181,12 +199,12 @@ class TabularLearner:
         action = check_discrete(action, self.env.action_space, "action")
         next_state = check_discrete(next_state, self.env.observation_space, "next_state")
         self.visits[state, action] += 1
-        alpha = self._alpha(int(self.visits[state, action]))
+        alpha = self._learning_rate(self.num_timesteps, int(self.visits[state, action]))
         self.num_timesteps += 1
         value, ahead = 0.0, -1
         if not terminated:
-            value, ahead = self._bootstrap(self.q_values[next_state].tolist(), self.num_timesteps)
-        self._pending = (next_state, ahead) if ahead >= 0 else (-1, -1)
+            value, ahead = self.bootstrap(self.q_values[next_state].tolist(), self.num_timesteps)
+        self.progress.pending = (next_state, ahead) if ahead >= 0 else (-1, -1)
         td_error = td_update(
             self.q_values, state, action, float(reward), value, bool(terminated), alpha, self.gamma
         )
@@ -199,59 +217,54 @@ class TabularLearner:
         episodes: int | None = None,
         callback: Callable[[Any], bool | None] | None = None,
         progress: bool = False,
-        tol: float | None = None,
-        window: int = 1000,
-        stuck_steps: int | None = None,
-        on_stuck: Literal["stop", "reset"] = "stop",
+        **stopping: Any,
     ) -> TabularLearner:
         """Run the learner/environment loop until a stopping rule fires; return ``self``.
 
-        ``callback(learner)`` is called before the first step and after every
-        ``callback.every`` steps (attribute, default 1) when ``num_timesteps`` is a
-        multiple of it; returning False stops learning. Why it stopped is in
-        :attr:`last_stop`. See :mod:`rlcore.budget` for the rules.
-        """
-        from rlcore.tabular.loop import run_loop
+        ``total_steps``: run exactly this many more environment steps (stopping in the
+        middle of an episode if need be: the next call goes on with it). ``episodes``: stop
+        at the end of the episode that brings the finished episodes of this call to this
+        many. With both, whichever comes first. ``**stopping`` adds the other fields of
+        :class:`rlcore.budget.StoppingRules` (``tol``, ``window``, ``stuck_steps``,
+        ``on_stuck``); at least one of ``total_steps``, ``episodes`` and ``tol`` is needed.
+        ``learn(a); learn(b)`` gives exactly the learner ``learn(a + b)`` gives.
 
-        rules = StoppingRules(total_steps, episodes, tol, window, stuck_steps, on_stuck)
+        ``callback(learner)`` is called before the first step, after every step that brings
+        ``num_timesteps`` to a multiple of ``callback.every``, and at the end of every
+        episode that brings ``len(episode_returns)`` to a multiple of
+        ``callback.every_episodes`` (:class:`rlcore.budget.CallbackPoints`; with neither
+        attribute, every step); returning False stops learning. ``progress`` shows a
+        progress bar. Why it stopped is in :attr:`last_stop`.
+        """
+        budget = Budget.of(total_steps, episodes, required=False)
+        rules = config_from_dict(
+            StoppingRules,
+            {"total_steps": budget.total_steps, "episodes": budget.episodes, **stopping},
+            owner="learn",
+        )
         self.last_stop = run_loop(self, rules, callback, progress)
         return self
 
     # -- saving -------------------------------------------------------------------------
     def save(self, path: str | os.PathLike[str]) -> None:
         """Save everything needed to resume exactly (atomic safetensors + JSON, no code)."""
-        from rlcore.tabular.checkpoint import save_learner
-
         save_learner(self, path)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str], env: gym.Env[Any, Any] | None = None) -> Any:
-        """Load a saved learner; without ``env``, the file's registered env id is made."""
-        from rlcore.tabular.checkpoint import load_learner
+        """Load a saved learner; without ``env``, the file's registered env id is made.
 
-        return load_learner(cls, path, env)
-
-    def hyperparameters(self) -> dict[str, Any]:
-        """The constructor's arguments as JSON-able data."""
-        from rlcore.schedules import schedule_to_dict
-
-        return {
-            "learning_rate": schedule_to_dict(self.learning_rate),
-            "gamma": self.gamma,
-            "exploration": self.exploration.to_dict(),
-            "q_init": self.q_init,
-            "seed": self.seed,
-            "fast": self._fast,
-        }
+        ``TabularLearner.load`` accepts a file of any of the three learners.
+        """
+        classes = {c.__name__: c for c in LEARNERS.values()}
+        if cls is not TabularLearner:
+            classes = {cls.__name__: cls}
+        return load_learner(classes, path, env)
 
     def __repr__(self) -> str:
-        lr: Any = self.learning_rate
-        if isinstance(lr, Constant):
-            lr = lr.value
         return (
             f"{type(self).__name__}(num_states={self.num_states}, num_actions={self.num_actions}, "
-            f"learning_rate={lr!r}, gamma={self.gamma}, exploration={self.exploration!r}, "
-            f"seed={self.seed}, num_timesteps={self.num_timesteps})"
+            f"seed={self.seed}, config={self._config!r}, num_timesteps={self.num_timesteps})"
         )
 
 
@@ -272,7 +285,8 @@ class QLearning(TabularLearner):
 
     algorithm = "q_learning"
 
-    def _bootstrap(self, next_row: list[float], step: int) -> tuple[float, int]:
+    def bootstrap(self, next_row: list[float], step: int) -> tuple[float, int]:
+        """(max_a' Q(s', a'), -1)."""
         return max(next_row), -1
 
 
@@ -287,8 +301,9 @@ class Sarsa(TabularLearner):
 
     algorithm = "sarsa"
 
-    def _bootstrap(self, next_row: list[float], step: int) -> tuple[float, int]:
-        action = choose(self.exploration, next_row, step, *self._stream.pair())
+    def bootstrap(self, next_row: list[float], step: int) -> tuple[float, int]:
+        """(Q(s', a'), a') with a' drawn from the exploration policy (the action taken next)."""
+        action = choose(self._exploration, next_row, step, *self.explore_stream.pair())
         return next_row[action], action
 
 
@@ -302,8 +317,9 @@ class ExpectedSarsa(TabularLearner):
 
     algorithm = "expected_sarsa"
 
-    def _bootstrap(self, next_row: list[float], step: int) -> tuple[float, int]:
-        probabilities = strategy_probabilities(self.exploration, next_row, step)
+    def bootstrap(self, next_row: list[float], step: int) -> tuple[float, int]:
+        """(sum_a' pi(a' | s') Q(s', a'), -1) under the exploration policy."""
+        probabilities = strategy_probabilities(self._exploration, next_row, step)
         return expected_value(next_row, probabilities), -1
 
 

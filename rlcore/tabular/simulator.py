@@ -1,4 +1,4 @@
-"""A fast sampler of an rlcore TabularEnv, used by the tabular learners' loop.
+"""How the tabular loop steps its env: a fast sampler of a TabularEnv, or a direct ``step``.
 
 :class:`TabularSimulator` steps a :class:`~rlcore.envs.TabularEnv` without going through
 ``env.step``: it reads the model once into Python lists and samples next states with the
@@ -7,6 +7,9 @@ env's own generator (``env.np_random``) by the same inversion ``TabularEnv.step`
 cumulative probabilities). So the fast path gives exactly the trajectory that ``env.step``
 would give: it skips only the per-step action check and the Gymnasium call overhead.
 Episodes still begin with the env's real ``reset``.
+
+Other envs are stepped by a :class:`DirectStepper`: their own ``step`` without the call
+frames of the wrappers ``gymnasium.make`` adds, where that changes nothing but the speed.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ import scipy.sparse as sp
 from rlcore.envs import TabularEnv
 from rlcore.seeding import generator_from_state, generator_state
 
-__all__ = ["TabularSimulator", "direct_step", "fast_path_env"]
+__all__ = ["DirectStepper", "TabularSimulator", "direct_stepper", "fast_path_env"]
 
 _TRANSPARENT_WRAPPERS = (gym.wrappers.OrderEnforcing, gym.wrappers.PassiveEnvChecker)
 
@@ -39,14 +42,52 @@ def fast_path_env(env: gym.Env[Any, Any]) -> TabularEnv | None:
     return current if isinstance(current, TabularEnv) else None
 
 
-def direct_step(env: gym.Env[Any, Any]) -> Callable[[Any], Any] | None:
-    """``env.step`` without the call frames of ``gymnasium.make``'s default wrappers.
+class DirectStepper:
+    """A Gymnasium env's ``step`` without the call frames of ``gymnasium.make``'s wrappers.
 
-    For the chain TimeLimit(OrderEnforcing(PassiveEnvChecker(inner))) the result is the
-    same 5-tuple ``env.step`` returns: ``inner.step`` with the time limit counted on the
-    TimeLimit wrapper itself (so its state, which checkpoints save, stays right). The
-    order check is kept by the loop's own resets; the passive checker's first-step check
-    is skipped. Any other wrapper may change what a step returns: then None (use env.step).
+    ``step`` returns the same 5-tuple ``env.step`` returns; ``reset(seed)`` is the env's own
+    ``reset`` (through every wrapper). A ``TimeLimit`` on the outside is counted here
+    (``elapsed``, the steps into the episode, truncating at ``max_episode_steps`` as the
+    wrapper does) rather than on the wrapper, whose own count is not advanced: while
+    ``learn`` runs the loop owns the episode, and the learner's episode length is the count
+    it resumes from.
+    """
+
+    def __init__(
+        self, env: gym.Env[Any, Any], inner: Any, max_episode_steps: int | None, elapsed: int
+    ) -> None:
+        self.env = env
+        self.max_episode_steps = max_episode_steps
+        self.elapsed = elapsed
+        self.step: Callable[[Any], Any] = inner.step
+        if max_episode_steps is None:
+            return
+        inner_step, limit, stepper = inner.step, max_episode_steps, self
+
+        def step(action: Any) -> Any:
+            observation, reward, terminated, truncated, info = inner_step(action)
+            stepper.elapsed += 1
+            if stepper.elapsed >= limit:
+                truncated = True
+            return observation, reward, terminated, truncated, info
+
+        self.step = step
+
+    def reset(self, seed: int | None = None) -> int:
+        """Start an episode with the env's own ``reset``; the time limit's count restarts."""
+        observation, _ = self.env.reset(seed=seed)
+        self.elapsed = 0
+        return int(observation)
+
+
+def direct_stepper(env: gym.Env[Any, Any], elapsed: int = 0) -> DirectStepper | None:
+    """A :class:`DirectStepper` for ``env``, ``elapsed`` steps into an episode; or None.
+
+    For the chain TimeLimit(OrderEnforcing(PassiveEnvChecker(inner))), or any part of it,
+    the stepper calls ``inner.step`` and counts the time limit (read from the wrapper's
+    ``spec``). The order check is kept by the loop's own resets; the passive checker's
+    first-step check is skipped. Any other wrapper may change what a step returns, and a
+    time limit whose env has no spec does not say its limit: then None (use ``env.step``).
     """
     limit: Any = env if isinstance(env, gym.wrappers.TimeLimit) else None
     current: Any = limit.env if limit is not None else env
@@ -54,18 +95,12 @@ def direct_step(env: gym.Env[Any, Any]) -> Callable[[Any], Any] | None:
         current = current.env
     if isinstance(current, gym.Wrapper):
         return None
-    inner = current.step
-    if limit is None:
-        return inner
-
-    def step(action: Any) -> Any:
-        observation, reward, terminated, truncated, info = inner(action)
-        limit._elapsed_steps += 1
-        if limit._elapsed_steps >= limit._max_episode_steps:
-            truncated = True
-        return observation, reward, terminated, truncated, info
-
-    return step
+    maximum = None
+    if limit is not None:
+        if limit.spec is None or limit.spec.max_episode_steps is None:
+            return None
+        maximum = int(limit.spec.max_episode_steps)
+    return DirectStepper(env, current, maximum, elapsed)
 
 
 def _row_cumulative(matrix: sp.csr_matrix) -> np.ndarray:
@@ -116,7 +151,7 @@ class TabularSimulator:
         return self.state
 
     def _bind(self) -> None:
-        """Build :attr:`step` as a closure over locals (a third faster than a method)."""
+        """Build :attr:`step` as a closure over locals (cheaper to call than a method)."""
         indptr, next_states, cumulative = self.indptr, self.next_states, self.cumulative
         entry_rewards, terminal, num_actions = self.entry_rewards, self.terminal, self.num_actions
         limit, random = self.max_episode_steps, self.rng.random

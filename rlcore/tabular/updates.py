@@ -9,9 +9,7 @@ All three write Q(s, a) <- (1 - alpha) Q(s, a) + alpha * td_target literally, in
 order of floating-point operations, so that alpha = 1 gives exactly the target (the
 chapter's hallway numbers), and so that the batched mode reproduces them bit for bit.
 
->>> from collections.abc import Sequence
-
-import numpy as np
+>>> import numpy as np
 >>> q = np.zeros((2, 2)); q[1] = [3.0, 5.0]
 >>> q_learning_update(q, 0, 1, 1.0, 1, False, 0.5, 0.9)  # target 1 + 0.9 * 5 = 5.5
 5.5

@@ -48,7 +48,7 @@ def test_lai_robbins_by_hand():
 @pytest.mark.parametrize(
     ("means", "horizon", "message"),
     [([0.5, 1.2], 10, r"means\[1\] must be in \[0, 1\]; got 1\.2"),
-     ([0.5], 0, r"horizon must be a positive integer; got 0"),
+     ([0.5], 0, r"horizon must be an integer >= 1; got 0"),
      ([[0.5]], 10, r"1-D")],
 )
 def test_lai_robbins_validation(means, horizon, message):

@@ -3,12 +3,23 @@ from pathlib import Path
 from click.testing import CliRunner
 
 from rlcore.cli import main
-from rlcore.cli.train import TRAINERS
+from rlcore.cli.train import train
+from rlcore.experiments.registry import LEARNERS
 from rlcore.tabular import QLearning
 
 
-def test_table_has_the_three_tabular_learners() -> None:
-    assert {"q-learning", "sarsa", "expected-sarsa"} <= set(TRAINERS)
+def test_one_subcommand_per_learner_of_the_registry() -> None:
+    mdp = {name for name, row in LEARNERS.items() if row.kind == "mdp"}
+    assert set(train.commands) == mdp and {"q-learning", "sarsa", "expected-sarsa"} <= mdp
+
+
+def test_every_setting_is_an_option_with_its_docstring_as_help() -> None:
+    options = {p.name: p for p in train.commands["dqn"].params}
+    for name in ("learning_rate", "buffer_size", "net_arch", "target_update_interval",
+                 "exploration_fraction", "double", "loss", "horizon"):
+        assert name in options and options[name].help, name
+    result = CliRunner().invoke(main, ["train", "dqn", "--help"])
+    assert "--net-arch" in result.output and "``" not in result.output
 
 
 def test_train_q_learning_on_frozen_lake_and_save(tmp_path: Path) -> None:

@@ -12,20 +12,18 @@ from rlcore.experiments.experiment_file import (
     load_experiment,
     parse_experiment,
 )
-from rlcore.experiments.registry import (
-    LEARNERS,
-    EpsilonGreedyBanditConfig,
+from rlcore.bandits.config import (
+    EpsilonGreedyConfig,
     ExploreThenCommitConfig,
-    FiniteDifferenceConfig,
     KLUCBConfig,
-    ModelBasedConfig,
-    PlanningConfig,
-    ReinforceConfig,
-    SolverConfig,
-    SweepingConfig,
-    TabularConfig,
-    ThompsonConfig,
+    ThompsonSamplingConfig,
 )
+from rlcore.configuration import config_from_dict
+from rlcore.experiments.registry import LEARNERS, SolverConfig
+from rlcore.model_based.config import DynaQConfig, ModelBasedConfig, PrioritizedSweepingConfig
+from rlcore.policy_search.config import FiniteDifferenceConfig, ReinforceConfig
+from rlcore.schedules import VisitCount
+from rlcore.tabular.config import TabularConfig
 from rlcore.experiments.spec import ExperimentError, RunSpec, expand_runs
 from rlcore.seeding import spawn_seeds
 
@@ -172,15 +170,15 @@ ERRORS = [
     ("[[grid.learner]]\nname = \"q-learning\"", "", "grid[0].learner", "None"),
     # ranges, checked by the config dataclasses as the file is read
     ('name = "q-learning"', 'name = "q-learning"\ngamma = 1.5', "grid[0].learner[0].gamma",
-     "gamma must be in [0, 1]; got 1.5"),
+     "gamma must be a number in [0, 1]; got 1.5"),
     ('name = "q-learning"', 'name = "q-learning"\nlearning_rate = [0.5, 2]',
-     "grid[0].learner[0].learning_rate", "learning_rate must be in [0, 1]; got 2"),
+     "grid[0].learner[0].learning_rate", "learning_rate must stay in [0, 1]; got 2"),
     ('name = "q-learning"', 'name = "q-learning"\nlearning_rate = "linear:2,0,10"',
-     "grid[0].learner[0].learning_rate", "got 'linear:2,0,10'"),
+     "grid[0].learner[0].learning_rate", "got 'linear:2.0,0.0,10'"),
     ('name = "q-learning"', 'name = "q-learning"\nepsilon = -0.1', "grid[0].learner[0].epsilon",
      "got -0.1"),
     ('name = "q-learning"', 'name = "model-based"\ngamma = 1.0', "grid[0].learner[0].gamma",
-     "gamma must be in [0, 1); got 1.0"),
+     "gamma must be a number in [0, 1); got 1.0"),
     ('name = "q-learning"', 'name = "model-based"\nplanning_interval = 0',
      "grid[0].learner[0].planning_interval", "got 0"),
     ('name = "q-learning"', 'name = "dyna-q"\nplanning_steps = -1',
@@ -225,19 +223,19 @@ BAD_CONFIGS = [
     (ModelBasedConfig, "exploration", "greedy"),
     (ModelBasedConfig, "smoothing", -1.0),
     (ModelBasedConfig, "known_threshold", 0),
-    (PlanningConfig, "learning_rate", 2.0),
-    (PlanningConfig, "planning_steps", -1),
-    (SweepingConfig, "priority_threshold", 0.0),
+    (DynaQConfig, "learning_rate", 2.0),
+    (DynaQConfig, "planning_steps", -1),
+    (PrioritizedSweepingConfig, "priority_threshold", 0.0),
     (FiniteDifferenceConfig, "step_size", 0.0),
     (FiniteDifferenceConfig, "episodes_per_estimate", 0),
     (ReinforceConfig, "learning_rate", -0.01),
     (ReinforceConfig, "baseline", "median"),
     (SolverConfig, "gamma", 1.5),
     (SolverConfig, "tol", 0.0),
-    (EpsilonGreedyBanditConfig, "epsilon", 1.5),
+    (EpsilonGreedyConfig, "epsilon", 1.5),
     (ExploreThenCommitConfig, "explore_steps", -1),
     (KLUCBConfig, "exploration", -1.0),
-    (ThompsonConfig, "prior_failures", 0.0),
+    (ThompsonSamplingConfig, "prior_failures", 0.0),
 ]
 
 
@@ -251,7 +249,8 @@ def test_config_ranges_are_checked_naming_field_and_value(config_type, name, val
 def test_defaults_pass_their_own_range_checks():
     for name, row in LEARNERS.items():
         assert row.config_type() == row.config_type(), name  # builds, and compares by value
-    assert TabularConfig(learning_rate="visit_count:0.8").learning_rate == "visit_count:0.8"
+    parsed = config_from_dict(TabularConfig, {"learning_rate": "visit_count:0.8"})
+    assert parsed.learning_rate == VisitCount(0.8)
     assert SolverConfig(gamma=None).gamma is None
 
 

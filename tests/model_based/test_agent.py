@@ -114,15 +114,17 @@ def test_load_without_env_uses_the_registered_id(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("settings", "message"),
     [
-        ({"gamma": 1.5}, "gamma must be in"),
-        ({"gamma": 1.0}, "gamma must be below 1"),
+        ({"gamma": 1.5}, r"gamma must be a number in \[0, 1\); got 1.5"),
+        ({"gamma": 1.0}, r"gamma must be a number in \[0, 1\); got 1.0"),
         ({"exploration": "ucb"}, "exploration must be one of .* got 'ucb'"),
         ({"epsilon": 2.0}, "epsilon must stay in"),
-        ({"smoothing": -1.0}, "smoothing must be in .* got -1.0"),
+        ({"smoothing": -1.0}, "smoothing must be a number >= 0; got -1.0"),
         ({"known_threshold": 0}, "known_threshold must be an integer >= 1; got 0"),
         ({"replan": "never"}, "replan must be one of .* got 'never'"),
         ({"planning_interval": 0}, "planning_interval must be an integer >= 1; got 0"),
-        ({"planning_tol": 0.0}, "planning_tol must be in"),
+        ({"planning_tol": 0.0}, "planning_tol must be a number > 0; got 0.0"),
+        ({"max_reward": float("inf")}, "max_reward must be a finite number; got inf"),
+        ({"planning_steps": 3}, "ModelBasedAgent has no setting 'planning_steps'"),
         ({"seed": -1}, "seed must be an integer >= 0; got -1"),
     ],
 )
@@ -132,12 +134,12 @@ def test_bad_settings_raise_naming_the_value(settings: dict, message: str) -> No
 
 
 def test_bad_env_and_steps() -> None:
-    with pytest.raises(ValueError, match="Discrete observation_space"):
+    with pytest.raises(ValueError, match=r"ModelBasedAgent .* needs a Discrete observation space"):
         ModelBasedAgent(gym.make("CartPole-v1"))
     agent = ModelBasedAgent(HallwayEnv())
-    with pytest.raises(ValueError, match=r"action 2 is outside 0\.\.1"):
+    with pytest.raises(ValueError, match=r"action 2 is outside the action space Discrete\(2\)"):
         agent.update(0, 2, 0.0, 1, False)
-    with pytest.raises(ValueError, match=r"observation 9 is outside 0\.\.4"):
+    with pytest.raises(ValueError, match=r"state 9 is outside the observation space Discrete\(5\)"):
         agent.predict(9)
     with pytest.raises(ValueError, match="total_steps must be an integer >= 0; got -5"):
         agent.learn(-5)

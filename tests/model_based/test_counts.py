@@ -114,11 +114,11 @@ def test_reward_estimate_noisy_is_the_mean() -> None:
 @pytest.mark.parametrize(
     ("arguments", "message"),
     [
-        ((3, 0, 1.0, 0), r"state 3 is outside 0..2"),
-        ((0, 2, 1.0, 0), r"action 2 is outside 0..1"),
+        ((3, 0, 1.0, 0), r"state 3 is outside the observation space Discrete\(3\)"),
+        ((0, 2, 1.0, 0), r"action 2 is outside the action space Discrete\(2\)"),
         ((0, 0, 1.0, -1), r"next_state -1 is outside"),
-        ((0, 0, float("nan"), 0), "reward must be finite; got nan"),
-        ((0.5, 0, 1.0, 0), "state must be an integer state; got 0.5"),
+        ((0, 0, float("nan"), 0), "reward must be a finite number; got nan"),
+        ((0.5, 0, 1.0, 0), "state 0.5 is not an integer state"),
     ],
 )
 def test_observe_bad_input(arguments: tuple, message: str) -> None:
@@ -179,7 +179,7 @@ def test_to_mdp_bad_input() -> None:
         counts.to_mdp(0.9, unknown=np.zeros((3, 2)))
     with pytest.raises(ValueError, match="gamma must be in"):
         counts.to_mdp(1.5)
-    with pytest.raises(ValueError, match="num_states must be a positive integer; got 0"):
+    with pytest.raises(ValueError, match="num_states must be an integer >= 1; got 0"):
         TransitionCounts(0, 2)
 
 

@@ -90,8 +90,9 @@ def test_save_load_resume_equals_uninterrupted(
         (DynaQ, {"learning_rate": 1.5}, "learning_rate must stay in"),
         (DynaQ, {"planning_steps": -1}, "planning_steps must be an integer >= 0; got -1"),
         (DynaQ, {"q_init": float("nan")}, "q_init"),
-        (DynaQ, {"gamma": -0.1}, "gamma must be in .* got -0.1"),
-        (PrioritizedSweeping, {"priority_threshold": 0.0}, "priority_threshold must be in"),
+        (DynaQ, {"gamma": -0.1}, r"gamma must be a number in \[0, 1\]; got -0.1"),
+        (DynaQ, {"priority_threshold": 0.1}, "DynaQ has no setting 'priority_threshold'"),
+        (PrioritizedSweeping, {"priority_threshold": 0.0}, "priority_threshold must be a number >"),
         (PrioritizedSweeping, {"planning_steps": 1.5}, "planning_steps must be an integer"),
         (PrioritizedSweeping, {"epsilon": -0.2}, "epsilon must stay in"),
     ],
@@ -104,7 +105,7 @@ def test_bad_settings_raise_naming_the_value(cls, settings: dict, message: str) 
 @pytest.mark.parametrize("cls", [DynaQ, PrioritizedSweeping])
 def test_bad_steps_raise(cls) -> None:
     learner = cls(HallwayEnv())
-    with pytest.raises(ValueError, match=r"next_observation 7 is outside 0\.\.4"):
+    with pytest.raises(ValueError, match=r"next_state 7 is outside the observation space"):
         learner.update(0, 1, 0.0, 7, False)
-    with pytest.raises(ValueError, match="observation must be an integer state; got 'a'"):
+    with pytest.raises(ValueError, match=r"state 'a' is not an integer state of Discrete\(5\)"):
         learner.act("a")

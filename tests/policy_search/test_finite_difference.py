@@ -7,6 +7,7 @@ from rlcore.envs import ChainEnv
 from rlcore.evaluation.metrics import ExactReference
 from rlcore.policy_search import (
     FiniteDifference,
+    FiniteDifferenceConfig,
     TabularSoftmaxPolicy,
     finite_difference_gradient,
     perturbations,
@@ -126,15 +127,19 @@ def test_resume_equals_an_uninterrupted_run(tmp_path):
 
 @pytest.mark.parametrize("bad", [0.0, -0.1, float("nan"), float("inf")])
 def test_perturbation_must_be_positive_and_finite(bad):
-    with pytest.raises(ValueError, match=rf"perturbation must be a positive.*got {bad!r}"):
+    with pytest.raises(ValueError, match=rf"perturbation must be a number > 0; got {bad!r}"):
         FiniteDifference(gym.make("CartPole-v1"), perturbation=bad)
 
 
 def test_other_bad_input_raises():
     env = gym.make("CartPole-v1")
-    with pytest.raises(ValueError, match="episodes_per_estimate must be a positive integer; got 0"):
+    with pytest.raises(ValueError, match="episodes_per_estimate must be an integer >= 1; got 0"):
         FiniteDifference(env, episodes_per_estimate=0)
-    with pytest.raises(ValueError, match="gamma must be in"):
+    with pytest.raises(ValueError, match=r"gamma must be a number in \[0, 1\]; got 1.5"):
         FiniteDifference(env, gamma=1.5)
+    with pytest.raises(ValueError, match="FiniteDifference has no setting 'learning_rate'"):
+        FiniteDifference(env, learning_rate=0.1)
+    with pytest.raises(ValueError, match="policy must be one of 'auto', 'tabular_softmax'"):
+        FiniteDifference(env, config=FiniteDifferenceConfig(policy="softmax"))
     with pytest.raises(ValueError, match=r"Discrete action space.*Box"):
         FiniteDifference(gym.make("Pendulum-v1"), "linear_softmax")

@@ -115,9 +115,9 @@ def test_load_checks_the_learner_and_env(tmp_path):
 
 def test_bad_input_raises_naming_the_value():
     env = gym.make("CartPole-v1")
-    with pytest.raises(ValueError, match="learning_rate must be a positive finite number; got -1"):
+    with pytest.raises(ValueError, match="learning_rate must be a number > 0; got -1"):
         Reinforce(env, "linear_softmax", learning_rate=-1)
-    with pytest.raises(ValueError, match=r"baseline must be .* got 'median'"):
+    with pytest.raises(ValueError, match=r"baseline must be one of .* got 'median'"):
         Reinforce(env, "linear_softmax", baseline="median")
     with pytest.raises(ValueError, match="optimizer must be one of"):
         Reinforce(env, "linear_softmax", optimizer="rmsprop")

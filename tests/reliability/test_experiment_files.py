@@ -21,7 +21,7 @@ from click.testing import CliRunner, Result
 from rlcore.cli import main
 from rlcore.experiments.experiment_file import load_experiment, parse_experiment
 from rlcore.experiments.preflight import MAX_RUNS, check_experiment, count_runs
-from rlcore.experiments.registry import LEARNERS
+from rlcore.experiments.registry import LEARNERS, LearnerSpec
 from rlcore.experiments.spec import ExperimentError
 
 GOOD = """
@@ -100,14 +100,14 @@ BAD_FILES = {
         _env('{ id = "FrozenLake-v1", kwargs = { map_name = "9x9" } }'),
         "'9x9'",
     ),
-    "gamma above 1": (_learner(f"{LEARNER}\ngamma = 1.5"), "gamma must be in [0, 1]; got 1.5"),
+    "gamma above 1": (_learner(f"{LEARNER}\ngamma = 1.5"), "gamma must be a number in [0, 1]; got 1.5"),
     "learning rate above 1": (
         _learner(f"{LEARNER}\nlearning_rate = [0.5, 2]"),
-        "learning_rate must be in [0, 1]; got 2",
+        "learning_rate must stay in [0, 1]; got 2",
     ),
     "model-based gamma of 1": (
         _learner('name = "model-based"\ngamma = 1.0'),
-        "gamma must be in [0, 1); got 1.0",
+        "gamma must be a number in [0, 1); got 1.0",
     ),
     "tabular learner on a Box env": (_env('{ id = "CartPole-v1" }'), "CartPole-v1"),
     "solver on an env with no model": (SOLVER, "no known model"),
@@ -329,16 +329,17 @@ def test_experiments_built_in_code_are_checked_too():
 def test_a_run_failing_at_run_time_is_reported_with_its_first_line(tmp_path, monkeypatch):
     row = LEARNERS["q-learning"]
 
-    def broken(env, config, seed):  # builds fine (the check passes), fails when it learns
-        learner = row.factory(env, config, seed)
+    class Broken(LearnerSpec):
+        def factory(self, env, config, seed):  # builds fine (the check passes), fails learning
+            learner = super().factory(env, config, seed)
 
-        def learn(**budget):
-            raise RuntimeError("the learner broke\nand here is the rest of the story")
+            def learn(*args, **budget):
+                raise RuntimeError("the learner broke\nand here is the rest of the story")
 
-        learner.learn = learn
-        return learner
+            learner.learn = learn
+            return learner
 
-    monkeypatch.setitem(LEARNERS, "q-learning", dataclasses.replace(row, factory=broken))
+    monkeypatch.setitem(LEARNERS, "q-learning", Broken(**dataclasses.asdict(row)))
     path, out = _file(tmp_path, HALLWAY), tmp_path / "out"
     result = _experiment(path, out)
     assert result.exit_code == 1, result.output

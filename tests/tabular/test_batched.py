@@ -67,7 +67,7 @@ def test_bad_arguments() -> None:
     with pytest.raises(ValueError, match="unknown learner 'dqn'"):
         run_batched(HallwayEnv(), seeds=2, total_steps=10, learner="dqn")
     with pytest.raises(ValueError, match="epsilon-greedy and greedy"):
-        run_batched(HallwayEnv(), seeds=2, total_steps=10, exploration=Softmax(1.0))  # type: ignore[arg-type]
+        run_batched(HallwayEnv(), seeds=2, total_steps=10, exploration=Softmax(1.0))
     with pytest.raises(ValueError, match="TabularMDP or an rlcore TabularEnv"):
         run_batched(gym.make("FrozenLake-v1"), seeds=2, total_steps=10)
     with pytest.raises(ValueError, match="seeds"):

@@ -48,7 +48,7 @@ def test_load_in_process_restores_everything(tmp_path: Path) -> None:
     assert np.array_equal(loaded.q_values, agent.q_values)
     assert np.array_equal(loaded.visits, agent.visits)
     assert loaded.num_timesteps == 333 and loaded.episode_returns == agent.episode_returns
-    assert loaded.gamma == 0.9 and loaded.hyperparameters() == agent.hyperparameters()
+    assert loaded.gamma == 0.9 and loaded.config == agent.config and loaded.seed == agent.seed
     assert np.array_equal(loaded.learn(100).q_values, agent.learn(100).q_values)
 
 

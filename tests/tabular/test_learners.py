@@ -5,6 +5,7 @@ import pytest
 from rlcore.envs import HallwayEnv, TabularEnv, mdp_from_gymnasium
 from rlcore.mdp import TabularMDP
 from rlcore.schedules import schedule_from_dict
+from rlcore.seeding import env_seed
 from rlcore.tabular import (
     ExpectedSarsa,
     Greedy,
@@ -69,7 +70,7 @@ def test_learn_equals_a_manual_loop_of_act_step_update(cls: type) -> None:
     learned = cls(gym.make("FrozenLake-v1"), **kwargs).learn(1500)
     env = gym.make("FrozenLake-v1")
     manual = cls(env, **kwargs)
-    state, _ = env.reset(seed=manual._env_seed)
+    state, _ = env.reset(seed=env_seed(manual.seed))
     for _ in range(1500):
         action = manual.act(state)
         next_state, reward, terminated, truncated, _ = env.step(action)
@@ -162,9 +163,13 @@ def test_multidiscrete_action_space_refused() -> None:
         ({"epsilon": 1.2}, r"epsilon must stay in \[0, 1\]; got 1.2"),
         ({"epsilon": -0.01}, r"epsilon must stay in \[0, 1\]; got -0.01"),
         ({"epsilon": Linear(1.0, -0.5, 10)}, r"epsilon must stay in \[0, 1\]"),
-        ({"gamma": 1.01}, r"gamma must be in \[0, 1\]; got 1.01"),
+        ({"gamma": 1.01}, r"gamma must be a number in \[0, 1\]; got 1.01"),
         ({"q_init": float("nan")}, "q_init"),
-        ({"seed": -1}, "seed must be a non-negative integer; got -1"),
+        ({"seed": -1}, "seed must be an integer >= 0; got -1"),
+        ({"temperature": 0.0}, r"temperature must be a number > 0; got 0.0"),
+        ({"exploration": "boltzmann"}, "exploration must be one of 'epsilon_greedy', 'greedy', "),
+        ({"fast": "yes"}, "fast must be True or False; got 'yes'"),
+        ({"alpha": 0.5}, "QLearning has no setting 'alpha' \\(its settings: learning_rate, "),
     ],
 )
 def test_bad_hyperparameters_raise_naming_the_value(kwargs: dict, message: str) -> None:
