@@ -129,7 +129,8 @@ def run_rlcore(seed: int, steps: int, every: int, settings: dict[str, Any]) -> R
     from rlcore.deep import DQN
 
     run = Run(steps=steps)
-    agent = DQN(gym.make(ENV_ID), seed=seed, **settings)
+    # The schedules span the run's whole budget, as SB3's exploration_fraction does.
+    agent = DQN(gym.make(ENV_ID), seed=seed, horizon=steps, **settings)
     clock = Clock()
 
     def callback(learner: Any) -> None:

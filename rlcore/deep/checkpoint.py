@@ -3,29 +3,35 @@
 One safetensors file (written atomically by :mod:`rlcore.saving`) holds the online and
 target weights, Adam's moment estimates and step counts, the replay window's filled rows,
 the learning curve and the actions of the episode in progress; its JSON metadata holds the
-configuration, the env's registered id, counters, schedules and every generator's state
-(:mod:`rlcore.saving`'s one format). Loading checks every array against the network and
-buffer the configuration builds, rebuilds the agent, copies the arrays in, and replays the
-episode in progress from its seed, so that training on continues exactly as a run that was
-never stopped (on the CPU with deterministic torch settings and the same thread count).
+configuration (``{"seed": seed, **config_to_dict(config)}``), the env's registered id,
+counters and every generator's state (:mod:`rlcore.saving`'s one format); the schedules
+are the configuration's. Loading checks every array against the network and buffer the
+configuration builds, rebuilds the agent, copies the arrays in, and rebuilds the episode in
+progress by retaking its actions (:func:`rlcore.deep.loop.progress_from_dict`), so that
+training on continues exactly as a run that was never stopped (on the CPU with
+deterministic torch settings and the same thread count).
 """
 
 from __future__ import annotations
 
 import os
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
 import torch
 
-from rlcore.deep.config import config_from_dict
-from rlcore.deep.loop import loop_state, restore_loop_state
+from rlcore.configuration import config_from_dict, config_to_dict
+from rlcore.deep.config import DQNConfig
+from rlcore.deep.loop import progress_from_dict, progress_to_dict
 from rlcore.deep.networks import parameter_count
 from rlcore.deep.replay import DEFAULT_MEMORY_LIMIT
 from rlcore.envs import env_for_file
 from rlcore.saving import SavedFile, load_file, save_file
-from rlcore.schedules import Linear, schedule_from_dict, schedule_to_dict
+from rlcore.seeding import generator_from_state, generator_state
+
+if TYPE_CHECKING:
+    from rlcore.deep.dqn import DQN
 
 __all__ = ["load_dqn", "load_weights", "save_dqn"]
 
@@ -84,7 +90,7 @@ def load_weights(saved: SavedFile, prefix: str, network: torch.nn.Module) -> Non
     network.load_state_dict({k: torch.from_numpy(v.copy()) for k, v in weights.items()})
 
 
-def save_dqn(agent: Any, path: str | os.PathLike[str]) -> None:
+def save_dqn(agent: DQN, path: str | os.PathLike[str]) -> None:
     """Write ``agent`` (a DQN) to ``path`` atomically."""
     arrays: dict[str, np.ndarray] = {}
     for prefix, network in (("online", agent.q_network), ("target", agent.target_network)):
@@ -95,38 +101,30 @@ def save_dqn(agent: Any, path: str | os.PathLike[str]) -> None:
     arrays.update({f"replay/{k}": v for k, v in agent.replay_buffer.state_arrays().items()})
     actions_dtype = agent.replay_buffer.storage["actions"].dtype
     action_shape = agent.replay_buffer.storage["actions"].shape[1:]
-    actions = np.asarray(agent._episode_actions, dtype=actions_dtype).reshape(-1, *action_shape)
-    loop_arrays, loop_metadata = loop_state(agent, actions)
+    actions = np.asarray(agent.progress.actions, dtype=actions_dtype).reshape(-1, *action_shape)
+    loop_arrays, episode = progress_to_dict(agent, actions)
     arrays.update(loop_arrays)
     if agent.q_network.cem_generator is not None:
         arrays["rng/cem"] = agent.q_network.cem_generator.get_state().numpy().copy()
-    schedules = {
-        name: None if schedule is None else schedule_to_dict(schedule)
-        for name, schedule in (
-            ("exploration", agent.exploration),
-            ("learning_rate", agent.learning_rate_schedule),
-        )
-    }
     state = {
         "num_timesteps": agent.num_timesteps,
         "num_gradient_steps": agent.num_gradient_steps,
-        "synced_at": agent._synced_at,
-        "schedules": schedules,
         "optimizer_groups": groups,
         "replay": agent.replay_buffer.state_metadata(),
-        **loop_metadata,
+        "explore_rng": generator_state(agent.explore_rng),
+        "episode": episode,
     }
-    config = {**agent.config.to_dict(), "seed": agent.seed}
+    config = {"seed": agent.seed, **config_to_dict(agent.config)}
     save_file(path, arrays, learner=type(agent).__name__, config=config, state=state,
               env=agent.env)
 
 
 def load_dqn(
-    cls: Any,
+    cls: type[DQN],
     path: str | os.PathLike[str],
     env: gym.Env[Any, Any] | None,
     memory_limit: int = DEFAULT_MEMORY_LIMIT,
-) -> Any:
+) -> DQN:
     """Rebuild the DQN saved at ``path`` (see :func:`save_dqn`); runs no code from the file.
 
     Sizes come from the caller: the replay window must fit ``memory_limit`` (checked before
@@ -138,7 +136,7 @@ def load_dqn(
     with saved.reading():
         settings = dict(saved.config)
         seed = settings.pop("seed")
-        config = config_from_dict(settings)
+        config = config_from_dict(DQNConfig, settings, owner=cls.__name__)
         needed = parameter_count(
             config.architecture, env.observation_space, env.action_space, config.net_arch
         )
@@ -147,33 +145,21 @@ def load_dqn(
             raise ValueError(
                 f"its configuration asks for networks of {needed} weights; it holds {held}"
             )
-        agent = cls(env, seed=seed, memory_limit=memory_limit, **config.to_dict())
+        agent = cls(env, seed=seed, config=config, memory_limit=memory_limit)
         _restore(agent, saved)
     return agent
 
 
-def _restore(agent: Any, saved: SavedFile) -> None:
+def _restore(agent: DQN, saved: SavedFile) -> None:
     state = saved.state
     load_weights(saved, "online/", agent.q_network)
     load_weights(saved, "target/", agent.target_network)
     _load_optimizer(agent.optimizer, saved, state["optimizer_groups"])
     agent.replay_buffer.restore(saved.arrays_under("replay/"), state["replay"])
     if agent.q_network.cem_generator is not None:
-        generator_state = saved.array("rng/cem", kind="u")
-        agent.q_network.cem_generator.set_state(torch.from_numpy(generator_state.copy()))
-    schedules = state["schedules"]
-    agent.exploration = _schedule(schedules["exploration"])
-    agent.learning_rate_schedule = _schedule(schedules["learning_rate"])
+        cem_state = saved.array("rng/cem", kind="u")
+        agent.q_network.cem_generator.set_state(torch.from_numpy(cem_state.copy()))
     agent.num_timesteps = int(state["num_timesteps"])
     agent.num_gradient_steps = int(state["num_gradient_steps"])
-    agent._synced_at = int(state["synced_at"])
-    restore_loop_state(agent, saved.arrays, state)
-
-
-def _schedule(description: dict[str, Any] | None) -> Linear | None:
-    if description is None:
-        return None
-    schedule = schedule_from_dict(description)
-    if not isinstance(schedule, Linear):
-        raise ValueError(f"expected a linear schedule; got {description!r}")
-    return schedule
+    agent.explore_rng = generator_from_state(state["explore_rng"])
+    agent.progress = progress_from_dict(agent, saved.arrays, state["episode"])

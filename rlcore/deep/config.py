@@ -1,17 +1,18 @@
-"""DQNConfig: DQN's hyperparameters as one frozen dataclass, with Stable-Baselines3's names.
+"""The deep learners' configurations: one frozen dataclass each, with Stable-Baselines3's names.
 
-Names and meanings follow SB3's ``DQN`` wherever the concept is the same, so rl-zoo
-settings carry over unchanged (``DQNConfig(**zoo_settings)``); in particular
+:class:`DQNConfig`'s names and meanings follow SB3's ``DQN`` wherever the concept is the
+same, so rl-zoo settings carry over unchanged (``DQNConfig(**zoo_settings)``); in particular
 ``target_update_interval`` counts environment steps, as in SB3. The defaults are rlcore's
-own, chosen (bench/bench_dqn.py) so that CartPole-v1 is solved within 50,000 steps and
-stays solved, with a quarter of the zoo settings' arithmetic: a 128-128 network (a
-quarter of the zoo's 256-256 multiply-adds) trained in short rounds (32 gradient steps
-every 64 environment steps, the target synced before each round, so each round is one
-fitted-Q backup), with the step size decaying linearly to 0 over the first budget so that
-a solved policy stays solved.
+own; docs/deep.md tells how they were chosen. Every schedule (epsilon's decay, the step
+size's decay) is measured over ``horizon`` steps, fixed here, so no schedule depends on how
+a budget is split into ``learn`` calls.
 
 >>> DQNConfig(learning_rate=2.3e-3, net_arch=(256, 256)).net_arch
 (256, 256)
+>>> DQNConfig(gamma=1.5)
+Traceback (most recent call last):
+...
+ValueError: gamma must be a number in [0, 1]; got 1.5
 
 This module imports no torch (``import rlcore.deep.config`` loads only it), so that
 experiment files and registries can describe deep learners without torch installed.
@@ -19,48 +20,52 @@ experiment files and registries can describe deep learners without torch install
 
 from __future__ import annotations
 
-import math
-from dataclasses import asdict, dataclass, field
-from typing import Any
+import typing
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from rlcore.schedules import Schedule, as_schedule
+from rlcore.validation import (
+    check_choice,
+    check_integer,
+    check_number,
+    check_probability,
+    check_sizes,
+)
 
 __all__ = [
     "ARCHITECTURES",
     "LOSS_NAMES",
     "ZOO_CARTPOLE",
+    "Architecture",
     "DQNConfig",
     "FittedQConfig",
-    "config_from_dict",
+    "LossName",
 ]
 
-#: The network layouts (rows of :data:`rlcore.deep.networks.NETWORKS`).
-ARCHITECTURES = ("shared", "per_action", "per_state", "state_action")
-#: The losses (rows of :data:`rlcore.deep.losses.LOSSES`).
-LOSS_NAMES = ("squared", "huber")
+#: A network layout (a row of :data:`rlcore.deep.networks.NETWORKS`).
+Architecture = Literal["shared", "per_action", "per_state", "state_action"]
+#: A loss (a row of :data:`rlcore.deep.losses.LOSSES`).
+LossName = Literal["squared", "huber"]
+#: The network layouts, in the order of :data:`rlcore.deep.networks.NETWORKS`.
+ARCHITECTURES: tuple[str, ...] = typing.get_args(Architecture)
+#: The losses, in the order of :data:`rlcore.deep.losses.LOSSES`.
+LOSS_NAMES: tuple[str, ...] = typing.get_args(LossName)
 
 
-def _positive_int(name: str, value: Any, *, allow: tuple[int, ...] = ()) -> None:
-    if value in allow and not isinstance(value, bool):
-        return
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{name} must be a positive integer; got {value!r}")
-
-
-def _in_range(name: str, value: Any, low: float, high: float) -> None:
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, (int, float))
-        or not math.isfinite(value)
-        or not low <= value <= high
-    ):
-        raise ValueError(f"{name} must be a number in [{low:g}, {high:g}]; got {value!r}")
+def _check_flags(config: Any, *names: str) -> None:
+    for name in names:
+        value = getattr(config, name)
+        if not isinstance(value, bool):
+            raise ValueError(f"{name} must be True or False; got {value!r}")
 
 
 @dataclass(frozen=True)
 class DQNConfig:
     """DQN's hyperparameters (validated on construction; errors quote the bad value)."""
 
-    architecture: str = "shared"
-    """Network layout: ``shared``, ``per_action``, ``per_state`` or ``state_action``."""
+    architecture: Architecture = "shared"
+    """Network layout: shared, per_action, per_state or state_action (Concept 37)."""
     learning_rate: float = 1e-3
     """Adam's step size (SB3: 1e-4; the zoo's CartPole: 2.3e-3)."""
     buffer_size: int = 100_000
@@ -72,79 +77,60 @@ class DQNConfig:
     tau: float = 1.0
     """Target update theta' <- tau theta + (1 - tau) theta'; 1 is a hard copy (SB3: 1)."""
     gamma: float = 0.99
-    """The discount (API.md)."""
+    """The discount (SB3: 0.99)."""
     train_freq: int = 64
     """Train every this many environment steps (SB3: 4; zoo: 256)."""
     gradient_steps: int = 32
     """Gradient steps per training round; -1 means train_freq of them (SB3: 1; zoo: 128)."""
     target_update_interval: int = 64
     """Environment steps between target updates (SB3: 10,000; zoo: 10)."""
+    horizon: int = 50_000
+    """Steps over which exploration_fraction and the step-size decay to learning_rate_final are
+    measured (rlcore train and the experiment runner set it to the run's whole step budget)."""
     exploration_fraction: float = 0.16
-    """Share of the first learn call's steps over which epsilon decays (SB3: 0.1; zoo: 0.16)."""
+    """Share of horizon over which epsilon decays (SB3: 0.1 of the budget; zoo: 0.16)."""
     exploration_initial_eps: float = 1.0
     """Epsilon at step 0 (SB3: 1.0)."""
     exploration_final_eps: float = 0.04
     """Epsilon after the decay (SB3: 0.05; zoo: 0.04)."""
     max_grad_norm: float | None = 10.0
     """Clip the gradient's global L2 norm to this; None turns clipping off (SB3: 10)."""
-    net_arch: tuple[int, ...] = field(default=(128, 128))
-    """Hidden layer sizes of each network (SB3: [64, 64]; zoo: [256, 256])."""
+    net_arch: tuple[int, ...] = (128, 128)
+    """Hidden layer sizes of each network (SB3: 64,64; zoo: 256,256)."""
     double: bool = False
-    """Double DQN: a* = arg max Q_online(s'), bootstrap on Q_target(s', a*) (API.md)."""
-    loss: str = "squared"
-    """``squared`` (Definition 36, API.md's default) or ``huber`` (SB3's)."""
-    exploration_steps: int | None = None
-    """Fix the decay's length in steps instead of exploration_fraction x the first budget."""
+    """Double DQN: a* = arg max Q_online(s'), bootstrap on Q_target(s', a*)."""
+    loss: LossName = "squared"
+    """squared (the chapter's Definition 36) or huber (SB3's smooth L1)."""
     learning_rate_final: float | None = 0.0
-    """The step size decays linearly to this over the first learn call's budget (None: off)."""
+    """The step size decays linearly to this over horizon steps (None: constant)."""
     check_finite: bool = True
     """Raise, naming the step, when a loss, Q-value or target is NaN or infinite."""
 
     def __post_init__(self) -> None:
-        if self.architecture not in ARCHITECTURES:
-            raise ValueError(
-                f"architecture must be one of {', '.join(ARCHITECTURES)}; got {self.architecture!r}"
-            )
-        if self.loss not in LOSS_NAMES:
-            raise ValueError(f"loss must be one of {', '.join(LOSS_NAMES)}; got {self.loss!r}")
-        _in_range("learning_rate", self.learning_rate, 0.0, math.inf)
+        check_choice(self.architecture, "architecture", ARCHITECTURES)
+        check_choice(self.loss, "loss", LOSS_NAMES)
+        check_number(self.learning_rate, "learning_rate", low=0.0)
         if self.learning_rate_final is not None:
-            _in_range("learning_rate_final", self.learning_rate_final, 0.0, math.inf)
-        for name in ("buffer_size", "learning_starts", "batch_size", "train_freq"):
-            _positive_int(
-                name, getattr(self, name), allow=(0,) if name == "learning_starts" else ()
-            )
-        _positive_int("gradient_steps", self.gradient_steps, allow=(-1,))
-        _positive_int("target_update_interval", self.target_update_interval)
-        if self.exploration_steps is not None:
-            _positive_int("exploration_steps", self.exploration_steps)
-        _in_range("tau", self.tau, 0.0, 1.0)
-        _in_range("gamma", self.gamma, 0.0, 1.0)
+            check_number(self.learning_rate_final, "learning_rate_final", low=0.0)
+        for name in ("buffer_size", "batch_size", "train_freq", "target_update_interval",
+                     "horizon"):
+            check_integer(getattr(self, name), name, minimum=1)
+        check_integer(self.learning_starts, "learning_starts", minimum=0)
+        if check_integer(self.gradient_steps, "gradient_steps", minimum=-1) == 0:
+            raise ValueError("gradient_steps must be -1 or an integer >= 1; got 0")
+        check_number(self.gamma, "gamma", low=0.0, high=1.0)
+        check_number(self.tau, "tau", low=0.0, high=1.0)
         for name in ("exploration_fraction", "exploration_initial_eps", "exploration_final_eps"):
-            _in_range(name, getattr(self, name), 0.0, 1.0)
+            check_probability(getattr(self, name), name)
         if self.max_grad_norm is not None:
-            _in_range("max_grad_norm", self.max_grad_norm, 0.0, math.inf)
-        sizes = tuple(self.net_arch)
-        if not sizes or any(isinstance(n, bool) or not isinstance(n, int) or n < 1 for n in sizes):
-            raise ValueError(f"net_arch must list positive layer sizes; got {self.net_arch!r}")
-        object.__setattr__(self, "net_arch", sizes)
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-able fields."""
-        data = asdict(self)
-        data["net_arch"] = list(self.net_arch)
-        return data
-
-
-def config_from_dict(data: dict[str, Any]) -> DQNConfig:
-    """Rebuild a :class:`DQNConfig` from :meth:`DQNConfig.to_dict`."""
-    values = dict(data)
-    values["net_arch"] = tuple(values.get("net_arch", (64, 64)))
-    return DQNConfig(**values)
+            check_number(self.max_grad_norm, "max_grad_norm", low=0.0)
+        _check_flags(self, "double", "check_finite")
+        object.__setattr__(self, "net_arch", check_sizes(self.net_arch, "net_arch"))
 
 
 #: rl-zoo's tuned CartPole-v1 settings (rl-baselines3-zoo, hyperparams/dqn.yml), which
-#: carry over unchanged; with ``loss="huber"`` they are SB3's DQN exactly.
+#: carry over unchanged; with ``loss="huber"`` they are SB3's DQN exactly. The zoo trains
+#: for 50,000 steps, DQNConfig's default ``horizon``.
 ZOO_CARTPOLE: dict[str, Any] = {
     "learning_rate": 2.3e-3,
     "batch_size": 64,
@@ -163,16 +149,31 @@ ZOO_CARTPOLE: dict[str, Any] = {
 
 @dataclass(frozen=True)
 class FittedQConfig:
-    """FittedQ's hyperparameters (the default MLP regressor; API.md's names)."""
+    """FittedQ's hyperparameters, with those of its default regressor (an MLP)."""
 
     points_per_iteration: int = 1000
     """m, the experiences gathered with Q_old per round."""
     gamma: float = 0.99
     """The discount."""
-    epsilon: float = 0.1
-    """Epsilon-greedy's rate while gathering."""
+    epsilon: float | Schedule = 0.1
+    """Epsilon-greedy's rate while gathering: a number or a schedule of the step."""
+    net_arch: tuple[int, ...] = (64, 64)
+    """Hidden layer sizes of the default MLP regressor."""
+    learning_rate: float = 3e-3
+    """Adam's step size in each fit of the default MLP regressor."""
+    batch_size: int = 128
+    """Minibatch size of the default MLP regressor."""
+    epochs: int = 10
+    """Passes over the data set per fit of the default MLP regressor."""
+    min_steps: int = 500
+    """The least number of gradient steps per fit of the default MLP regressor."""
 
     def __post_init__(self) -> None:
-        _positive_int("points_per_iteration", self.points_per_iteration)
-        _in_range("gamma", self.gamma, 0.0, 1.0)
-        _in_range("epsilon", self.epsilon, 0.0, 1.0)
+        check_integer(self.points_per_iteration, "points_per_iteration", minimum=1)
+        check_number(self.gamma, "gamma", low=0.0, high=1.0)
+        as_schedule(self.epsilon, "epsilon", 0.0, 1.0)
+        object.__setattr__(self, "net_arch", check_sizes(self.net_arch, "net_arch"))
+        check_number(self.learning_rate, "learning_rate", low=0.0, low_open=True)
+        for name in ("batch_size", "epochs"):
+            check_integer(getattr(self, name), name, minimum=1)
+        check_integer(self.min_steps, "min_steps", minimum=0)

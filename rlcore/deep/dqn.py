@@ -14,10 +14,11 @@ van Hasselt, Guez and Silver (2016) for double DQN; the chapter's Definitions 36
 
 Shapes: ``q_values(observation)`` (A,); batches (n, *observation_shape).
 
-Randomness: ``seed`` is split into the network initialisation, the exploration generator
-(``explore_rng``), the replay sampler (``replay_rng``) and the episode seeds
-(``env_rng``: every episode's ``env.reset(seed=...)``), so that a run is a function of
-``seed`` alone and a checkpoint can rebuild an episode in progress by replaying its actions.
+Randomness: ``seed`` is split by :func:`rlcore.seeding.spawn_seeds` into the network
+initialisation (child 0), the exploration generator ``explore_rng`` (child 2) and the replay
+sampler ``replay_rng`` (child 3); child 1 seeds the env's first reset
+(:func:`rlcore.seeding.env_seed`), and every later reset continues the env's generator. A
+run is a function of ``seed`` alone.
 """
 
 from __future__ import annotations
@@ -31,25 +32,18 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from rlcore.budget import check_budget
+from rlcore.budget import Budget
+from rlcore.configuration import build_config
 from rlcore.deep.config import DQNConfig
+from rlcore.deep.loop import EpisodeProgress, greedy_policy, run_loop
 from rlcore.deep.losses import LOSSES, td_targets
 from rlcore.deep.networks import QNetwork, SharedQNetwork, build_q_network
 from rlcore.deep.replay import DEFAULT_MEMORY_LIMIT, ReplayBuffer
-from rlcore.envs import check_discrete_action
 from rlcore.schedules import Linear
 from rlcore.seeding import make_rng, spawn_seeds
-from rlcore.validation import check_env
+from rlcore.validation import check_discrete, check_env, check_seed
 
 __all__ = ["DQN"]
-
-
-def _greedy_policy(learner: Any, space: Any) -> np.ndarray:
-    """[predict(s) for every state s of a Discrete space], (S,)."""
-    if not isinstance(space, gym.spaces.Discrete):
-        raise ValueError(f"policy() needs a Discrete observation space; got {space}")
-    start = int(space.start)
-    return np.array([learner.predict(start + s) for s in range(int(space.n))], dtype=np.int64)
 
 
 class DQN:
@@ -65,9 +59,10 @@ class DQN:
         env: a Gymnasium env (Discrete or Box observations; Discrete actions, or Box
             actions with ``architecture="state_action"`` or ``"per_state"``).
         seed: fixes the whole run.
+        config: a :class:`~rlcore.deep.config.DQNConfig` (None: its defaults).
         memory_limit: bytes the replay storage may take (refused above).
-        **hyperparameters: the fields of :class:`~rlcore.deep.config.DQNConfig`, with
-            Stable-Baselines3's names (``learning_rate``, ``buffer_size``, ...).
+        **settings: fields of :class:`~rlcore.deep.config.DQNConfig` overriding ``config``'s,
+            with Stable-Baselines3's names (``learning_rate``, ``buffer_size``, ...).
 
     >>> from rlcore.envs import ChainEnv
     >>> agent = DQN(ChainEnv(4), learning_starts=10, net_arch=(8,), seed=0)
@@ -81,15 +76,14 @@ class DQN:
         env: gym.Env[Any, Any],
         *,
         seed: int = 0,
+        config: DQNConfig | None = None,
         memory_limit: int = DEFAULT_MEMORY_LIMIT,
-        **hyperparameters: Any,
+        **settings: Any,
     ) -> None:
         check_env(env, "DQN")
-        self.config = DQNConfig(**hyperparameters)
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise ValueError(f"seed must be a non-negative integer; got {seed!r}")
-        self.env, self.seed = env, int(seed)
-        network_seed, explore_seed, replay_seed, env_seed = spawn_seeds(self.seed, 4)
+        self.config: DQNConfig = build_config(DQNConfig, config, settings, "DQN")
+        self.env, self.seed = env, check_seed(seed)
+        network_seed, _, explore_seed, replay_seed = spawn_seeds(self.seed, 4)  # 1: the env's
         config = self.config
         self.q_network = self._network(network_seed)
         self.target_network = self._network(network_seed)
@@ -97,6 +91,7 @@ class DQN:
         self.target_network.requires_grad_(False)
         self.target_network.cem_generator = self.q_network.cem_generator
         self._parameters: list[torch.Tensor] = list(self.q_network.parameters())
+        self._target_parameters: list[torch.Tensor] = list(self.target_network.parameters())
         self.optimizer = torch.optim.Adam(
             self.q_network.parameters(), lr=config.learning_rate, fused=True
         )
@@ -112,21 +107,21 @@ class DQN:
             name: torch.from_numpy(array) for name, array in self.replay_buffer.storage.items()
         }
         self.explore_rng = make_rng(explore_seed)
-        self.env_rng = make_rng(env_seed)
-        self.exploration: Linear | None = None
-        self.learning_rate_schedule: Linear | None = None
-        if config.exploration_steps is not None:
-            self.exploration = self._epsilon_schedule(config.exploration_steps)
+        # Both schedules come from the configuration alone, never from a learn call's budget.
+        self.exploration = Linear(
+            config.exploration_initial_eps,
+            config.exploration_final_eps,
+            max(1, round(config.exploration_fraction * config.horizon)),
+        )
+        self.learning_rate_schedule = (
+            None
+            if config.learning_rate_final is None
+            else Linear(config.learning_rate, config.learning_rate_final, config.horizon)
+        )
         self.num_timesteps = 0
         self.num_gradient_steps = 0
-        self.episode_returns: list[float] = []
-        self.episode_lengths: list[int] = []
-        self._synced_at = 0  # gradient steps taken when the target was last synced
-        self._observation: Any = None  # the observation of the episode in progress, if any
-        self._episode_seed = 0
-        self._episode_actions: list[Any] = []
-        self._episode_return = 0.0
-        self._last_metrics: dict[str, float] = {}
+        self.progress = EpisodeProgress()
+        self._synced_at = 0  # gradient steps taken when the target was last a copy
         self._fast_q = (
             isinstance(self.q_network, SharedQNetwork) and not self.q_network.discrete_observations
         )
@@ -140,22 +135,6 @@ class DQN:
             net_arch=self.config.net_arch,
             seed=seed,
         )
-
-    def _epsilon_schedule(self, steps: int) -> Linear:
-        config = self.config
-        return Linear(
-            config.exploration_initial_eps, config.exploration_final_eps, max(1, int(steps))
-        )
-
-    def _fix_schedules(self, total_steps: int | None) -> None:
-        """At the first learn call: epsilon (and step-size) decay lengths from its budget."""
-        config, budget = self.config, total_steps if total_steps is not None else 10_000
-        if self.exploration is None:
-            self.exploration = self._epsilon_schedule(round(config.exploration_fraction * budget))
-        if config.learning_rate_final is not None and self.learning_rate_schedule is None:
-            self.learning_rate_schedule = Linear(
-                config.learning_rate, config.learning_rate_final, max(1, budget)
-            )
 
     # -- acting ---------------------------------------------------------------------------
     def _as_batch(self, observation: Any) -> torch.Tensor:
@@ -194,7 +173,7 @@ class DQN:
 
     def policy(self) -> np.ndarray:
         """The greedy action of every state, (S,) (Discrete observation spaces only)."""
-        return _greedy_policy(self, self.env.observation_space)
+        return greedy_policy(self, self.env.observation_space)
 
     def _random_action(self) -> Any:
         space = self.env.action_space
@@ -205,10 +184,18 @@ class DQN:
 
     @property
     def exploration_rate(self) -> float:
-        """Epsilon at the current step (1 before the schedule is fixed)."""
-        if self.exploration is None:
-            return self.config.exploration_initial_eps
+        """Epsilon at the current step."""
         return self.exploration(self.num_timesteps)
+
+    @property
+    def episode_returns(self) -> list[float]:
+        """The undiscounted return of every finished episode (``progress.returns``)."""
+        return self.progress.returns
+
+    @property
+    def episode_lengths(self) -> list[int]:
+        """The length of every finished episode (``progress.lengths``)."""
+        return self.progress.lengths
 
     def act(self, observation: Any) -> Any:
         """Epsilon-greedy: uniform random before ``learning_starts`` and w.p. epsilon."""
@@ -228,16 +215,9 @@ class DQN:
         """
         space = self.env.action_space
         if isinstance(space, gym.spaces.Discrete):
-            action = check_discrete_action(action, space)
+            action = check_discrete(action, space, "action")
         elif not space.contains(np.asarray(action, dtype=space.dtype)):
             raise ValueError(f"action {action!r} is outside the action space {space}")
-        if self.exploration is None:
-            self._fix_schedules(None)
-        return self._record(observation, action, reward, next_observation, terminated)
-
-    def _record(
-        self, observation: Any, action: Any, reward: float, next_observation: Any, terminated: bool
-    ) -> dict[str, float]:
         if not math.isfinite(reward):
             raise ValueError(f"reward {reward!r} at step {self.num_timesteps + 1} is not finite")
         self.replay_buffer.add(observation, action, reward, next_observation, terminated)
@@ -255,13 +235,12 @@ class DQN:
         tau = self.config.tau
         if tau == 1.0 and self._synced_at == self.num_gradient_steps:
             return  # nothing changed since the last copy
-        targets: list[torch.Tensor] = list(self.target_network.parameters())
-        online: list[torch.Tensor] = [p.detach() for p in self.q_network.parameters()]
         with torch.no_grad():
-            if tau == 1.0:
-                torch._foreach_copy_(targets, online)
-            else:
-                torch._foreach_lerp_(targets, online, tau)
+            for target, online in zip(self._target_parameters, self._parameters, strict=True):
+                if tau == 1.0:
+                    target.copy_(online)
+                else:
+                    target.lerp_(online, tau)
         self._synced_at = self.num_gradient_steps
 
     def _next_values(self, next_observations: torch.Tensor) -> torch.Tensor:
@@ -322,8 +301,7 @@ class DQN:
         self._check("Q-value", q_means)
         self._check("loss", losses)
         self.num_gradient_steps += gradient_steps
-        self._last_metrics = {"loss": float(losses.mean()), "q_mean": float(q_means.mean())}
-        return dict(self._last_metrics)
+        return {"loss": float(losses.mean()), "q_mean": float(q_means.mean())}
 
     def _check(self, what: str, values: torch.Tensor, *, per: int = 1, offset: int = 0) -> None:
         """Raise, naming the environment and gradient step, if ``values`` are not finite."""
@@ -349,16 +327,16 @@ class DQN:
         callback: Callable[[Any], bool | None] | None = None,
         progress: bool = False,
     ) -> DQN:
-        """Run act -> step -> store -> train -> sync for a step and/or episode budget.
+        """Run act -> step -> store -> train -> sync for ``total_steps`` and/or ``episodes``.
 
-        ``callback(agent)`` runs before the first step and then whenever ``num_timesteps``
-        is a multiple of ``callback.every`` (attribute, default 1); False stops learning.
+        Stops after exactly ``total_steps`` more environment steps or at the end of the
+        ``episodes``-th episode finished in this call, whichever comes first; an episode the
+        step budget cuts goes on in the next call, and every interval and schedule counts
+        the learner's whole step count, so ``learn(a); learn(b)`` equals ``learn(a + b)``.
+        ``callback(agent)`` runs before the first step and at the points of
+        :class:`rlcore.budget.CallbackPoints`; returning False stops learning there.
         """
-        from rlcore.deep.loop import run_loop
-
-        check_budget(total_steps, episodes)
-        self._fix_schedules(total_steps)
-        run_loop(self, total_steps, episodes, callback, progress)
+        run_loop(self, Budget.of(total_steps, episodes), callback, progress)
         return self
 
     # -- saving ---------------------------------------------------------------------------

@@ -28,12 +28,15 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from rlcore.budget import check_budget
+from rlcore.budget import Budget
+from rlcore.configuration import build_config
+from rlcore.deep.config import FittedQConfig
+from rlcore.deep.loop import EpisodeProgress, greedy_policy, run_loop
 from rlcore.deep.regressors import MLPRegressor, Regressor
 from rlcore.exploration import greedy_action
-from rlcore.schedules import Schedule, as_schedule
+from rlcore.schedules import as_schedule
 from rlcore.seeding import make_rng, spawn_seeds
-from rlcore.validation import check_env
+from rlcore.validation import check_discrete, check_env, check_seed
 
 __all__ = ["FittedQ"]
 
@@ -44,15 +47,19 @@ class FittedQ:
     Each round: Q_new = fit({((s, a), r + gamma (1 - terminated) max_a' Q_old(s', a'))} over
     all of D, shuffled), then Q_old <- Q_new (Definition 45; Ernst et al., 2005). Shapes:
     features (N, D + A), ``q_values(s)`` (A,), ``policy()`` (S,) for Discrete observations.
+    The data set D is ``dataset_observations``, ``dataset_actions``, ``dataset_rewards``,
+    ``dataset_next_observations`` and ``dataset_terminated``, one entry per step.
 
     Args:
         env: a Gymnasium env with a Discrete action space and Discrete or Box observations.
-        points_per_iteration: m, the experiences gathered per round.
-        gamma: the discount.
-        epsilon: epsilon-greedy's rate while gathering, a number or a schedule of the step.
-        regressor: None for :class:`~rlcore.deep.regressors.MLPRegressor`, or any object
-            with ``fit(X, y)`` (from scratch) and ``predict(X)``.
-        seed: fixes the run (exploration, episode seeds, the default regressor).
+        seed: fixes the run: the default regressor (child 0 of ``spawn_seeds(seed, ...)``),
+            exploration (child 2); child 1 seeds the env's first reset.
+        config: a :class:`~rlcore.deep.config.FittedQConfig` (None: its defaults).
+        regressor: None for :class:`~rlcore.deep.regressors.MLPRegressor` with the
+            configuration's settings, or any object with ``fit(X, y)`` (from scratch) and
+            ``predict(X)`` (the configuration's MLP settings then go unused).
+        **settings: fields of :class:`~rlcore.deep.config.FittedQConfig` overriding
+            ``config``'s (``points_per_iteration``, ``gamma``, ``epsilon``, ...).
 
     """
 
@@ -60,13 +67,13 @@ class FittedQ:
         self,
         env: gym.Env[Any, Any],
         *,
-        points_per_iteration: int = 1000,
-        gamma: float = 0.99,
-        epsilon: float | Schedule = 0.1,
-        regressor: Regressor | None = None,
         seed: int = 0,
+        config: FittedQConfig | None = None,
+        regressor: Regressor | None = None,
+        **settings: Any,
     ) -> None:
         check_env(env, "FittedQ")
+        self.config: FittedQConfig = build_config(FittedQConfig, config, settings, "FittedQ")
         observation_space, action_space = env.observation_space, env.action_space
         if not isinstance(action_space, gym.spaces.Discrete):
             raise ValueError(f"FittedQ needs a Discrete action space; got {action_space}")
@@ -74,45 +81,53 @@ class FittedQ:
             raise ValueError(
                 f"unsupported observation space {observation_space}: needs Discrete or Box"
             )
-        if (
-            isinstance(points_per_iteration, bool)
-            or not isinstance(points_per_iteration, int)
-            or points_per_iteration < 1
-        ):
-            raise ValueError(
-                f"points_per_iteration must be a positive integer; got {points_per_iteration!r}"
-            )
-        if (
-            isinstance(gamma, bool)
-            or not isinstance(gamma, (int, float))
-            or not 0.0 <= gamma <= 1.0
-        ):
-            raise ValueError(f"gamma must be a number in [0, 1]; got {gamma!r}")
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise ValueError(f"seed must be a non-negative integer; got {seed!r}")
-        self.env, self.seed, self.gamma = env, seed, float(gamma)
-        self.points_per_iteration = points_per_iteration
-        self.epsilon = as_schedule(epsilon, "epsilon", 0.0, 1.0)
-        regressor_seed, explore_seed, env_seed = spawn_seeds(seed, 3)
+        self.env, self.seed = env, check_seed(seed)
+        config = self.config
+        self.epsilon = as_schedule(config.epsilon, "epsilon", 0.0, 1.0)
+        regressor_seed, _, explore_seed = spawn_seeds(self.seed, 3)  # 1: the env's
         self.regressor: Any = (
-            regressor if regressor is not None else MLPRegressor(seed=regressor_seed)
+            regressor
+            if regressor is not None
+            else MLPRegressor(
+                config.net_arch,
+                learning_rate=config.learning_rate,
+                batch_size=config.batch_size,
+                epochs=config.epochs,
+                min_steps=config.min_steps,
+                seed=regressor_seed,
+            )
         )
-        self.explore_rng, self.env_rng = make_rng(explore_seed), make_rng(env_seed)
+        self.explore_rng = make_rng(explore_seed)
         self.num_actions = int(action_space.n)
         self._discrete_observations = isinstance(observation_space, gym.spaces.Discrete)
-        self._observations: list[Any] = []
-        self._actions: list[int] = []
+        self.dataset_observations: list[Any] = []
+        self.dataset_actions: list[int] = []
         self.dataset_rewards: list[float] = []
-        self._next_observations: list[Any] = []
-        self._terminated: list[float] = []
+        self.dataset_next_observations: list[Any] = []
+        self.dataset_terminated: list[float] = []
         self.rounds = 0
         self.num_timesteps = 0
-        self.episode_returns: list[float] = []
-        self.episode_lengths: list[int] = []
-        self._observation: Any = None
-        self._episode_seed = 0
-        self._episode_actions: list[Any] = []
-        self._episode_return = 0.0
+        self.progress = EpisodeProgress()
+
+    @property
+    def gamma(self) -> float:
+        """The discount (``config.gamma``)."""
+        return self.config.gamma
+
+    @property
+    def points_per_iteration(self) -> int:
+        """m, the experiences gathered per round (``config.points_per_iteration``)."""
+        return self.config.points_per_iteration
+
+    @property
+    def episode_returns(self) -> list[float]:
+        """The undiscounted return of every finished episode (``progress.returns``)."""
+        return self.progress.returns
+
+    @property
+    def episode_lengths(self) -> list[int]:
+        """The length of every finished episode (``progress.lengths``)."""
+        return self.progress.lengths
 
     # -- features -------------------------------------------------------------------------
     def _encode_states(self, observations: Any) -> np.ndarray:
@@ -147,9 +162,7 @@ class FittedQ:
 
     def policy(self) -> np.ndarray:
         """The greedy action of every state, (S,) (Discrete observation spaces only)."""
-        from rlcore.deep.dqn import _greedy_policy
-
-        return _greedy_policy(self, self.env.observation_space)
+        return greedy_policy(self, self.env.observation_space)
 
     def predict(self, observation: Any) -> int:
         """Arg max_a Q(s, a), ties toward the lowest action."""
@@ -166,40 +179,33 @@ class FittedQ:
         self, observation: Any, action: Any, reward: float, next_observation: Any, terminated: bool
     ) -> dict[str, float]:
         """Add one experience to D; after every m of them, fit Q_new (returns ``rounds``)."""
-        from rlcore.envs import check_discrete_action
-
-        action = check_discrete_action(action, self.env.action_space)
-        return self._record(observation, action, reward, next_observation, terminated)
-
-    def _record(
-        self, observation: Any, action: Any, reward: float, next_observation: Any, terminated: bool
-    ) -> dict[str, float]:
+        action = check_discrete(action, self.env.action_space, "action")
         if not math.isfinite(reward):
             raise ValueError(f"reward {reward!r} at step {self.num_timesteps + 1} is not finite")
-        self._observations.append(observation)
-        self._actions.append(int(action))
+        self.dataset_observations.append(observation)
+        self.dataset_actions.append(action)
         self.dataset_rewards.append(float(reward))
-        self._next_observations.append(next_observation)
-        self._terminated.append(float(terminated))
+        self.dataset_next_observations.append(next_observation)
+        self.dataset_terminated.append(float(terminated))
         self.num_timesteps += 1
-        if self.num_timesteps % self.points_per_iteration == 0:
+        if self.num_timesteps % self.config.points_per_iteration == 0:
             return self.fit_round()
         return {}
 
     def fit_round(self) -> dict[str, float]:
         """Y from Q_old for all of D, then fit Q_new from scratch on D shuffled."""
         rewards = np.asarray(self.dataset_rewards)
-        terminated = np.asarray(self._terminated)
+        terminated = np.asarray(self.dataset_terminated)
         next_values = (
-            self._all_q_values(self._next_observations).max(axis=1)
+            self._all_q_values(self.dataset_next_observations).max(axis=1)
             if self.rounds
             else np.zeros(rewards.shape[0])
         )
-        targets = rewards + self.gamma * (1.0 - terminated) * next_values
+        targets = rewards + self.config.gamma * (1.0 - terminated) * next_values
         if not np.all(np.isfinite(targets)):
             raise FloatingPointError(f"non-finite fitted-Q targets at step {self.num_timesteps}")
         order = self.explore_rng.permutation(rewards.shape[0])
-        features = self.features(self._observations, self._actions)
+        features = self.features(self.dataset_observations, self.dataset_actions)
         self.regressor.fit(features[order], targets[order])
         self.rounds += 1
         return {"rounds": float(self.rounds), "target_mean": float(targets.mean())}
@@ -212,11 +218,17 @@ class FittedQ:
         callback: Callable[[Any], bool | None] | None = None,
         progress: bool = False,
     ) -> FittedQ:
-        """Gather and fit: ``total_steps`` / m rounds (and/or an episode budget)."""
-        from rlcore.deep.loop import run_loop
+        """Gather and fit for ``total_steps`` more steps and/or ``episodes`` more episodes.
 
-        check_budget(total_steps, episodes)
-        run_loop(self, total_steps, episodes, callback, progress)
+        Stops after exactly ``total_steps`` more environment steps or at the end of the
+        ``episodes``-th episode finished in this call, whichever comes first; a round is fit
+        whenever the learner's whole step count reaches a multiple of m, so ``learn(n)``
+        from the start runs n // m rounds and ``learn(a); learn(b)`` equals
+        ``learn(a + b)`` (an episode the step budget cuts goes on in the next call).
+        ``callback(agent)`` runs before the first step and at the points of
+        :class:`rlcore.budget.CallbackPoints`; returning False stops learning there.
+        """
+        run_loop(self, Budget.of(total_steps, episodes), callback, progress)
         return self
 
     def save(self, path: str | os.PathLike[str]) -> None:

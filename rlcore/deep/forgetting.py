@@ -20,6 +20,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from rlcore.deep.config import DQNConfig
 from rlcore.deep.dqn import DQN
 
 __all__ = [
@@ -114,7 +115,7 @@ def forgetting_experiment(steps_per_phase: int = 3000, *, seed: int = 0) -> list
     from a window holding both phases, ``small window`` a batch of 32 from a window of a
     fifth of a phase, which holds only phase-1 experience by the end.
     """
-    settings = {
+    settings: dict[str, dict[str, Any]] = {
         "online": {"buffer_size": 1, "batch_size": 1},
         "replay": {"buffer_size": 2 * steps_per_phase, "batch_size": 32},
         "small window": {"buffer_size": max(1, steps_per_phase // 5), "batch_size": 32},
@@ -123,9 +124,7 @@ def forgetting_experiment(steps_per_phase: int = 3000, *, seed: int = 0) -> list
     rows = []
     for name, extra in settings.items():
         env = PhasedEnv()
-        agent = DQN(
-            env,
-            seed=seed,
+        config = DQNConfig(
             gamma=0.0,
             learning_rate=1e-3,
             learning_starts=0,
@@ -137,6 +136,7 @@ def forgetting_experiment(steps_per_phase: int = 3000, *, seed: int = 0) -> list
             net_arch=(64, 64),
             **extra,
         )
+        agent = DQN(env, seed=seed, config=config)
         agent.learn(steps_per_phase)
         after_phase_0, _ = _measure(agent, states)
         env.phase = 1

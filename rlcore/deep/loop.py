@@ -1,129 +1,232 @@
-"""The deep learners' loop: act -> env.step -> store -> train -> sync, over whole episodes.
+"""The deep learners' loop: act -> env.step -> update (store, train, sync), resumable mid-episode.
 
-Every episode starts with ``env.reset(seed=...)`` for a seed drawn from the learner's
-``env_rng``, and the actions of the episode in progress are recorded, so a checkpoint taken
-mid-episode can rebuild the env's state exactly by replaying them (see
-:mod:`rlcore.deep.checkpoint`). ``learn(a); learn(b)`` equals ``learn(a + b)``: every
-interval counts the learner's global step, never the call's.
+One loop for DQN and FittedQ, reading and writing only their public state: the
+:class:`EpisodeProgress` each keeps as ``learner.progress``, its ``num_timesteps``, and its
+``act`` and ``update`` (:class:`LoopLearner`). Every interval of a learner (training rounds,
+target syncs, schedules) counts its global step, never the call's, and an episode cut by a
+step budget goes on in the next call, so ``learn(a); learn(b)`` equals ``learn(a + b)``.
+
+The env is seeded by the one rule of :mod:`rlcore.budget`: its first reset gets
+``env_seed(learner.seed)``, every later one continues the env's own generator. Before each
+later reset the loop notes that generator's state, and it records the actions of the
+episode in progress, so a checkpoint taken mid-episode rebuilds the env exactly: reset it
+from that state (or the seed, for the first episode) and retake the actions
+(:func:`progress_from_dict`). This needs an env whose randomness is its ``np_random``, as
+Gymnasium's own envs are.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Any, Protocol
 
+import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
-from rlcore.seeding import generator_from_state, generator_state
+from rlcore.budget import Budget, CallbackPoints
+from rlcore.seeding import env_seed, generator_from_state, generator_state
+from rlcore.validation import check_discrete
 
-__all__ = ["begin_episode", "loop_state", "replay_episode", "restore_loop_state", "run_loop"]
-
-
-def begin_episode(learner: Any) -> None:
-    """Reset the env with the next episode seed; clear the episode's record."""
-    seed = int(learner.env_rng.integers(2**31 - 1))
-    learner._observation, _ = learner.env.reset(seed=seed)
-    learner._episode_seed = seed
-    learner._episode_actions = []
-    learner._episode_return = 0.0
-
-
-def replay_episode(learner: Any, seed: int, actions: list[Any], episode_return: float) -> None:
-    """Rebuild an episode in progress: reset with its seed and retake its actions."""
-    observation, _ = learner.env.reset(seed=int(seed))
-    for action in actions:
-        observation, _, terminated, truncated, _ = learner.env.step(action)
-        if terminated or truncated:
-            raise RuntimeError("the env ended while replaying a saved episode: not deterministic")
-    learner._observation = observation
-    learner._episode_seed = int(seed)
-    learner._episode_actions = list(actions)
-    learner._episode_return = float(episode_return)
+__all__ = [
+    "EpisodeProgress",
+    "LoopLearner",
+    "greedy_policy",
+    "progress_from_dict",
+    "progress_to_dict",
+    "run_loop",
+]
 
 
-def loop_state(learner: Any, actions: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+@dataclass
+class EpisodeProgress:
+    """Where the loop stands: the episode in progress (if any) and the finished ones."""
+
+    observation: Any = None
+    """The observation of the episode in progress; None between episodes."""
+    actions: list[Any] = field(default_factory=list)
+    """The actions taken so far in the episode in progress (a checkpoint retakes them)."""
+    episode_return: float = 0.0
+    """The undiscounted reward of the episode in progress so far."""
+    env_seeded: bool = False
+    """Whether the env has had its first reset, seeded with ``env_seed(learner.seed)``."""
+    start_rng: dict[str, Any] | None = None
+    """The env generator's state just before this episode's reset (None: the first episode)."""
+    returns: list[float] = field(default_factory=list)
+    """The undiscounted return of every finished episode."""
+    lengths: list[int] = field(default_factory=list)
+    """The length of every finished episode."""
+
+
+class LoopLearner(Protocol):
+    """What :func:`run_loop` and the checkpoints need of a learner."""
+
+    env: gym.Env[Any, Any]
+    seed: int
+    num_timesteps: int
+    progress: EpisodeProgress
+
+    def act(self, observation: Any) -> Any:
+        """The action taken while learning."""
+
+    def update(
+        self, observation: Any, action: Any, reward: float, next_observation: Any, terminated: bool
+    ) -> dict[str, float]:
+        """Learn from one step (counts it in ``num_timesteps``)."""
+
+
+def greedy_policy(learner: Any, space: Any) -> np.ndarray:
+    """``[learner.predict(s) for every state s]`` of a Discrete observation space: (S,)."""
+    if not isinstance(space, gym.spaces.Discrete):
+        raise ValueError(f"policy() needs a Discrete observation space; got {space}")
+    start = int(space.start)
+    return np.array([learner.predict(start + s) for s in range(int(space.n))], dtype=np.int64)
+
+
+def begin_episode(learner: LoopLearner) -> Any:
+    """Reset the env by the one seeding rule, noting where its generator stood; clear the record."""
+    progress, env = learner.progress, learner.env
+    if progress.env_seeded:
+        progress.start_rng = generator_state(env.unwrapped.np_random)
+        observation, _ = env.reset()
+    else:
+        progress.start_rng = None
+        observation, _ = env.reset(seed=env_seed(learner.seed))
+        progress.env_seeded = True
+    progress.observation = observation
+    progress.actions = []
+    progress.episode_return = 0.0
+    return observation
+
+
+def run_loop(
+    learner: LoopLearner,
+    budget: Budget,
+    callback: Callable[[Any], bool | None] | None,
+    show_progress: bool,
+) -> None:
+    """Run ``learner`` for ``budget``: steps and/or finished episodes, whichever ends first.
+
+    ``callback(learner)`` is called before the first step and at the points
+    :class:`~rlcore.budget.CallbackPoints` names (once per step at most); False stops here.
+    """
+    progress = learner.progress
+    step_goal = None if budget.total_steps is None else learner.num_timesteps + budget.total_steps
+    episode_goal = None if budget.episodes is None else len(progress.returns) + budget.episodes
+    points = None if callback is None else CallbackPoints(callback)
+    if callback is not None and callback(learner) is False:
+        return
+    env, act, update = learner.env, learner.act, learner.update
+    bar = tqdm(total=budget.total_steps, unit="step", disable=not show_progress)
+    try:
+        while (step_goal is None or learner.num_timesteps < step_goal) and (
+            episode_goal is None or len(progress.returns) < episode_goal
+        ):
+            observation = progress.observation
+            if observation is None:
+                observation = begin_episode(learner)
+            action = act(observation)
+            next_observation, env_reward, terminated, truncated, _ = env.step(action)
+            reward = float(env_reward)
+            progress.actions.append(action)
+            progress.episode_return += reward
+            update(observation, action, reward, next_observation, bool(terminated))
+            ended = bool(terminated or truncated)
+            if ended:
+                progress.returns.append(progress.episode_return)
+                progress.lengths.append(len(progress.actions))
+                progress.observation = None
+            else:
+                progress.observation = next_observation
+            if show_progress:
+                bar.update(1)
+            if (
+                points is not None
+                and (
+                    points.at_step(learner.num_timesteps)
+                    or (ended and points.at_episode(len(progress.returns)))
+                )
+                and callback(learner) is False  # type: ignore[misc]
+            ):
+                break
+    finally:
+        bar.close()
+
+
+def progress_to_dict(
+    learner: LoopLearner, actions: np.ndarray
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """The loop's part of a checkpoint: arrays and JSON metadata.
 
-    The arrays are the episode in progress's ``actions`` (as the caller stores them) and the
-    learning curve; the metadata the two generators and where the episode stands.
+    The arrays are the episode in progress's ``actions`` (as the caller lays them out) and
+    the learning curve; the metadata says where the episode stands and holds the env
+    generator's state now and just before the episode's reset.
     """
+    progress, env = learner.progress, learner.env
     arrays = {
         "episode/actions": actions,
-        "history/returns": np.asarray(learner.episode_returns, dtype=np.float64),
-        "history/lengths": np.asarray(learner.episode_lengths, dtype=np.int64),
+        "history/returns": np.asarray(progress.returns, dtype=np.float64),
+        "history/lengths": np.asarray(progress.lengths, dtype=np.int64),
     }
     metadata = {
-        "explore_rng": generator_state(learner.explore_rng),
-        "env_rng": generator_state(learner.env_rng),
-        "episode": {
-            "in_progress": learner._observation is not None,
-            "seed": learner._episode_seed,
-            "return": learner._episode_return,
-        },
+        "in_progress": progress.observation is not None,
+        "return": progress.episode_return,
+        "env_seeded": progress.env_seeded,
+        "start_rng": progress.start_rng,
+        "env_rng": generator_state(env.unwrapped.np_random) if progress.env_seeded else None,
     }
     return arrays, metadata
 
 
-def restore_loop_state(
-    learner: Any, arrays: dict[str, np.ndarray], metadata: dict[str, Any]
-) -> None:
-    """Undo :func:`loop_state`: the generators, the curve, and the episode replayed."""
-    learner.explore_rng = generator_from_state(metadata["explore_rng"])
-    learner.env_rng = generator_from_state(metadata["env_rng"])
-    learner.episode_returns = [float(x) for x in arrays["history/returns"]]
-    learner.episode_lengths = [int(x) for x in arrays["history/lengths"]]
-    episode = metadata["episode"]
-    if episode["in_progress"]:
-        saved = arrays["episode/actions"]
-        actions = [int(a) for a in saved] if saved.dtype.kind == "i" else list(saved)
-        replay_episode(learner, episode["seed"], actions, episode["return"])
+def _saved_actions(learner: LoopLearner, saved: np.ndarray) -> list[Any]:
+    """The saved actions of the episode in progress, each checked against the action space."""
+    space = learner.env.action_space
+    if isinstance(space, gym.spaces.Discrete):
+        if saved.dtype.kind not in "iu":
+            raise ValueError(f"the saved actions have dtype {saved.dtype}; expected integers")
+        return [check_discrete(int(action), space, "saved action") for action in saved]
+    actions = [np.asarray(action, dtype=space.dtype) for action in saved]
+    for action in actions:
+        if not space.contains(action):
+            raise ValueError(f"saved action {action!r} is outside the action space {space}")
+    return actions
 
 
-def _every(callback: Callable[[Any], Any] | None) -> int:
-    if callback is None:
-        return 0
-    every = getattr(callback, "every", 1)
-    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
-        raise ValueError(f"callback.every must be a positive integer; got {every!r}")
-    return every
+def progress_from_dict(
+    learner: LoopLearner, arrays: dict[str, np.ndarray], metadata: dict[str, Any]
+) -> EpisodeProgress:
+    """Undo :func:`progress_to_dict` on ``learner.env``: the curve, and the episode rebuilt.
 
-
-def run_loop(
-    learner: Any,
-    total_steps: int | None,
-    episodes: int | None,
-    callback: Callable[[Any], bool | None] | None,
-    progress: bool,
-) -> None:
-    """Run ``learner`` for ``total_steps`` steps and/or ``episodes`` finished episodes."""
-    stop_step = learner.num_timesteps + total_steps if total_steps is not None else math.inf
-    stop_episodes = len(learner.episode_returns) + episodes if episodes is not None else math.inf
-    every = _every(callback)
-    if callback is not None and callback(learner) is False:
-        return
-    env, act, record = learner.env, learner.act, learner._record
-    bar = tqdm(total=total_steps, unit="step", disable=not progress)
-    try:
-        while learner.num_timesteps < stop_step and len(learner.episode_returns) < stop_episodes:
-            if learner._observation is None:
-                begin_episode(learner)
-            observation = learner._observation
-            action = act(observation)
-            next_observation, reward, terminated, truncated, _ = env.step(action)
-            learner._episode_actions.append(action)
-            learner._episode_return += float(reward)
-            record(observation, action, reward, next_observation, terminated)
+    An episode in progress is rebuilt by resetting the env as its reset did (from the saved
+    generator state, or with the seed for the first episode) and retaking its actions;
+    then the env's generator is put where the saved run's stood.
+    """
+    env = learner.env
+    returns = [float(x) for x in arrays["history/returns"]]
+    lengths = [int(x) for x in arrays["history/lengths"]]
+    if len(returns) != len(lengths):
+        raise ValueError("the saved learning curve's returns and lengths differ in length")
+    progress = EpisodeProgress(
+        env_seeded=bool(metadata["env_seeded"]), returns=returns, lengths=lengths
+    )
+    if metadata["in_progress"]:
+        if not progress.env_seeded:
+            raise ValueError("it has an episode in progress but its env was never reset")
+        actions = _saved_actions(learner, arrays["episode/actions"])
+        start = metadata["start_rng"]
+        if start is None:
+            observation, _ = env.reset(seed=env_seed(learner.seed))
+        else:
+            env.unwrapped.np_random = generator_from_state(start)
+            observation, _ = env.reset()
+        for action in actions:
+            observation, _, terminated, truncated, _ = env.step(action)
             if terminated or truncated:
-                learner.episode_returns.append(learner._episode_return)
-                learner.episode_lengths.append(len(learner._episode_actions))
-                learner._observation = None
-            else:
-                learner._observation = next_observation
-            if progress and learner.num_timesteps % 1000 == 0:
-                bar.update(1000)
-            if every and learner.num_timesteps % every == 0 and callback(learner) is False:  # type: ignore[misc]
-                break
-    finally:
-        bar.close()
+                raise ValueError("the env ended while retaking a saved episode's actions")
+        progress.observation, progress.actions = observation, actions
+        progress.episode_return = float(metadata["return"])
+        progress.start_rng = None if start is None else dict(start)
+    if metadata["env_rng"] is not None:
+        env.unwrapped.np_random = generator_from_state(metadata["env_rng"])
+    return progress

@@ -36,6 +36,7 @@ import torch
 from torch import nn
 
 from rlcore.deep.config import ARCHITECTURES
+from rlcore.validation import check_choice, check_sizes
 
 __all__ = [
     "ARCHITECTURES",
@@ -46,8 +47,10 @@ __all__ = [
     "QNetwork",
     "SharedQNetwork",
     "StateActionQNetwork",
+    "build_mlp",
     "build_q_network",
     "check_spaces",
+    "mlp_parameter_count",
     "parameter_count",
 ]
 
@@ -57,10 +60,7 @@ MAX_PER_STATE_STATES = 256
 
 def check_spaces(architecture: str, observation_space: Any, action_space: Any) -> None:
     """Raise a ValueError naming the bad space (or architecture) if the pair is unsupported."""
-    if architecture not in ARCHITECTURES:
-        raise ValueError(
-            f"architecture must be one of {', '.join(ARCHITECTURES)}; got {architecture!r}"
-        )
+    check_choice(architecture, "architecture", ARCHITECTURES)
     if not isinstance(observation_space, (gym.spaces.Discrete, gym.spaces.Box)):
         raise ValueError(
             f"unsupported observation space {observation_space}: rlcore.deep needs Discrete or Box"
@@ -94,7 +94,7 @@ def _uniform_(tensor: torch.Tensor, fan_in: int, generator: torch.Generator) -> 
         tensor.uniform_(-bound, bound, generator=generator)
 
 
-def _mlp(sizes: Sequence[int], generator: torch.Generator) -> nn.Sequential:
+def build_mlp(sizes: Sequence[int], generator: torch.Generator) -> nn.Sequential:
     """Linear layers of ``sizes`` with ReLU between them, initialised from ``generator``."""
     layers: list[nn.Module] = []
     for index, (fan_in, fan_out) in enumerate(itertools.pairwise(sizes)):
@@ -225,7 +225,7 @@ class SharedQNetwork(QNetwork):
         generator: torch.Generator,
     ) -> None:
         super().__init__(observation_space, action_space)
-        self.body = _mlp([self.observation_size, *net_arch, self.num_actions], generator)
+        self.body = build_mlp([self.observation_size, *net_arch, self.num_actions], generator)
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
         """Q(s, .) for every action: (B, A)."""
@@ -320,7 +320,7 @@ class StateActionQNetwork(QNetwork):
         generator: torch.Generator,
     ) -> None:
         super().__init__(observation_space, action_space)
-        self.body = _mlp([self.observation_size + self.action_size, *net_arch, 1], generator)
+        self.body = build_mlp([self.observation_size + self.action_size, *net_arch, 1], generator)
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
         """Q(s, .) by enumerating every Discrete action: (B, A)."""
@@ -353,7 +353,8 @@ if tuple(NETWORKS) != ARCHITECTURES:  # pragma: no cover - a table edited in one
     raise ImportError("rlcore.deep.config.ARCHITECTURES and NETWORKS disagree")
 
 
-def _mlp_parameters(sizes: Sequence[int]) -> int:
+def mlp_parameter_count(sizes: Sequence[int]) -> int:
+    """The number of weights of :func:`build_mlp` of ``sizes``, computed, not built."""
     return sum(fan_in * fan_out + fan_out for fan_in, fan_out in itertools.pairwise(sizes))
 
 
@@ -381,7 +382,7 @@ def parameter_count(
         "state_action": (1, [observation_size + action_size, *hidden, 1]),
     }
     count, sizes = layouts[architecture]
-    return count * _mlp_parameters(sizes)
+    return count * mlp_parameter_count(sizes)
 
 
 def build_q_network(
@@ -389,14 +390,15 @@ def build_q_network(
     observation_space: Any,
     action_space: Any,
     *,
-    net_arch: Sequence[int] = (64, 64),
+    net_arch: Sequence[int],
     seed: int = 0,
 ) -> QNetwork:
-    """A Q-network of ``architecture`` for the spaces, initialised from ``seed``; or raise."""
+    """A Q-network of ``architecture`` for the spaces, initialised from ``seed``; or raise.
+
+    ``net_arch``: the hidden layer sizes of each MLP (DQN passes ``DQNConfig.net_arch``).
+    """
     check_spaces(architecture, observation_space, action_space)
-    sizes = [int(size) for size in net_arch]
-    if any(size < 1 for size in sizes):
-        raise ValueError(f"net_arch must list positive layer sizes; got {list(net_arch)!r}")
+    sizes = list(check_sizes(net_arch, "net_arch"))
     generator = torch.Generator().manual_seed(int(seed))
     network = NETWORKS[architecture](observation_space, action_space, sizes, generator)
     if not network.discrete_actions:

@@ -20,10 +20,15 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
+from rlcore.deep.config import FittedQConfig
 from rlcore.deep.losses import squared_error
-from rlcore.deep.networks import _mlp
+from rlcore.deep.networks import build_mlp
+from rlcore.validation import check_integer, check_number, check_seed, check_sizes
 
 __all__ = ["MLPRegressor", "Regressor"]
+
+#: The default MLP's settings are FittedQConfig's (its one declaration).
+_DEFAULTS = FittedQConfig()
 
 
 def _child_seed(seed: int, fit: int, purpose: int) -> int:
@@ -50,6 +55,9 @@ class MLPRegressor:
     from fresh shuffles of the data. Targets are scaled to mean 0 and standard deviation 1
     while fitting (Q-values of 1000 train as well as Q-values of 1).
 
+    The defaults are :class:`~rlcore.deep.config.FittedQConfig`'s ``net_arch``,
+    ``learning_rate``, ``batch_size``, ``epochs`` and ``min_steps``.
+
     Args:
         hidden: hidden layer sizes.
         learning_rate: Adam's step size.
@@ -62,17 +70,20 @@ class MLPRegressor:
 
     def __init__(
         self,
-        hidden: Sequence[int] = (64, 64),
+        hidden: Sequence[int] = _DEFAULTS.net_arch,
         *,
-        learning_rate: float = 3e-3,
-        batch_size: int = 128,
-        epochs: int = 10,
-        min_steps: int = 500,
+        learning_rate: float = _DEFAULTS.learning_rate,
+        batch_size: int = _DEFAULTS.batch_size,
+        epochs: int = _DEFAULTS.epochs,
+        min_steps: int = _DEFAULTS.min_steps,
         seed: int = 0,
     ) -> None:
-        self.hidden = tuple(int(n) for n in hidden)
-        self.learning_rate, self.batch_size = float(learning_rate), int(batch_size)
-        self.epochs, self.min_steps, self.seed = int(epochs), int(min_steps), int(seed)
+        self.hidden = check_sizes(hidden, "hidden")
+        self.learning_rate = check_number(learning_rate, "learning_rate", low=0.0, low_open=True)
+        self.batch_size = check_integer(batch_size, "batch_size", minimum=1)
+        self.epochs = check_integer(epochs, "epochs", minimum=1)
+        self.min_steps = check_integer(min_steps, "min_steps", minimum=0)
+        self.seed = check_seed(seed)
         self.fits = 0
         self.network: torch.nn.Sequential | None = None
         self.scale = (0.0, 1.0)
@@ -80,7 +91,7 @@ class MLPRegressor:
     def build(self, num_features: int) -> torch.nn.Sequential:
         """A fresh network for ``num_features`` inputs, initialised from (seed, fits)."""
         generator = torch.Generator().manual_seed(_child_seed(self.seed, self.fits, 0))
-        return _mlp([num_features, *self.hidden, 1], generator)
+        return build_mlp([num_features, *self.hidden, 1], generator)
 
     def fit(self, features: Any, targets: Any) -> MLPRegressor:
         """Train a new network from scratch on (X, y), shuffled; replaces the old one."""

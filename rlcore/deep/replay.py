@@ -27,6 +27,7 @@ import gymnasium as gym
 import numpy as np
 
 from rlcore.seeding import SeedLike, generator_from_state, generator_state, make_rng
+from rlcore.validation import check_integer
 
 __all__ = ["DEFAULT_MEMORY_LIMIT", "FIELDS", "ReplayBatch", "ReplayBuffer"]
 
@@ -85,13 +86,7 @@ class ReplayBuffer:
         action_dtype: Any = None,
         memory_limit: int = DEFAULT_MEMORY_LIMIT,
     ) -> None:
-        if (
-            isinstance(capacity, bool)
-            or not isinstance(capacity, (int, np.integer))
-            or capacity < 1
-        ):
-            raise ValueError(f"capacity must be a positive integer; got {capacity!r}")
-        self.capacity = int(capacity)
+        self.capacity = check_integer(capacity, "capacity", minimum=1)
         self.memory_limit = int(memory_limit)
         self.replay_rng = make_rng(seed)
         self.position = 0
@@ -198,13 +193,7 @@ class ReplayBuffer:
 
     def sample(self, batch_size: int) -> ReplayBatch:
         """N = ``batch_size`` experiences drawn uniformly with replacement (copies)."""
-        if (
-            isinstance(batch_size, bool)
-            or not isinstance(batch_size, (int, np.integer))
-            or batch_size < 1
-        ):
-            raise ValueError(f"batch_size must be a positive integer; got {batch_size!r}")
-        rows = self.sample_indices(int(batch_size))
+        rows = self.sample_indices(check_integer(batch_size, "batch_size", minimum=1))
         return ReplayBatch(**{name: self.storage[name][rows] for name in FIELDS})
 
     # -- checkpoints ------------------------------------------------------------------------
@@ -229,10 +218,7 @@ class ReplayBuffer:
             )
         size, position = metadata["size"], metadata["position"]
         for name, value in (("size", size), ("position", position)):
-            if isinstance(value, bool) or not isinstance(value, int) or not (
-                0 <= value <= self.capacity
-            ):
-                raise ValueError(f"saved buffer {name} {value!r} is outside [0, {self.capacity}]")
+            check_integer(value, f"the saved buffer's {name}", minimum=0, maximum=self.capacity)
         if not self.storage and size:
             self._allocate_like(arrays["observations"][0], arrays["actions"][0])
         for name in FIELDS:

@@ -220,9 +220,8 @@ def _row_blocks(
 def max_over_actions(q_values: np.ndarray, out: np.ndarray) -> np.ndarray:
     """max_a Q(s, a) into ``out``.
 
-    NumPy's reduction along a short last axis is slow (about 50 ns per state for A = 4,
-    measured in bench/bench_value_iteration.py's set-up); a chain of elementwise maxima
-    over the A columns is about 15x faster when A is small.
+    For a few actions (A <= 16) a chain of elementwise maxima over the A columns, which is
+    much faster than NumPy's reduction along a short last axis (docs/mdp.md gives figures).
     """
     num_actions = q_values.shape[1]
     if num_actions == 1:

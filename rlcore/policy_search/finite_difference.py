@@ -106,7 +106,7 @@ class FiniteDifference(PolicySearchLearner):
         seed: fixes the run: the env's first reset (``env_seed(seed)``) and the actions.
         config: a :class:`~rlcore.policy_search.FiniteDifferenceConfig` (its defaults when
             None); keyword ``settings`` override its fields (``step_size=0.5``).
-            ``config.policy`` ends up holding the policy's registered name.
+            a policy given here sets ``config.policy`` to its registered name.
 
     """
 

@@ -182,7 +182,7 @@ class PolicySearchLearner:
             auto=self.auto_policy,
         )
         registered = getattr(self.policy, "name", None)
-        if registered in POLICIES:
+        if policy is not None and registered in POLICIES:  # a policy given outside the config
             config = dataclasses.replace(config, policy=registered)
         self.config = config
         self.action_rng = make_rng(streams[ACTION_CHILD])
@@ -275,11 +275,7 @@ def save_learner(
     if name is None or not hasattr(policy, "config"):
         raise ValueError(f"cannot save a learner whose policy {policy!r} is not registered")
     progress = learner.progress
-    config = {
-        "seed": learner.seed,
-        **config_to_dict(learner.config),
-        "policy": {"name": name, "config": policy.config()},
-    }
+    config = {"seed": learner.seed, **config_to_dict(learner.config)}
     common = {
         "parameters": np.asarray(policy.parameters, dtype=np.float64),
         "episode_returns": np.asarray(progress.returns, dtype=np.float64),
@@ -287,6 +283,7 @@ def save_learner(
     }
     streams = learner.stream_states()
     loop_state = {
+        "policy": {"name": name, "config": policy.config()},  # the policy built, and its sizes
         "num_timesteps": progress.steps,
         "overshoot": progress.overshoot,
         "env_seeded": progress.env_seeded,
@@ -348,13 +345,12 @@ def rebuild_learner(
     env = env_for_file(saved, env)
     settings = dict(saved.config)
     seed = settings.pop("seed")
-    described = settings.pop("policy")
+    described = saved.state["policy"]
     parameters = saved.array("parameters", kind="f")
     policy = _saved_policy(described["name"], described["config"], env, parameters)
-    config = config_from_dict(
-        cls.config_class, {**settings, "policy": described["name"]}, owner=cls.__name__
-    )
+    config = config_from_dict(cls.config_class, settings, owner=cls.__name__)
     learner = cls(env, policy, seed=seed, config=config)
+    learner.config = config  # as saved (a policy named "auto" stays "auto")
     learner.progress = _saved_progress(saved)
     if learner.progress.env_seeded:
         env.unwrapped.np_random = generator_from_state(saved.state["env_rng"])

@@ -90,7 +90,7 @@ class Reinforce(PolicySearchLearner):
         config: a :class:`~rlcore.policy_search.ReinforceConfig` (its defaults when None);
             keyword ``settings`` override its fields (``learning_rate=0.05``). ``baseline``
             also takes the older forms True (``"running_mean"``) and False (``"none"``).
-            ``config.policy`` ends up holding the policy's registered name.
+            a policy given here sets ``config.policy`` to its registered name.
 
     """
 

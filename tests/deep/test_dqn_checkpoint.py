@@ -20,7 +20,8 @@ SETTINGS = {
     "batch_size": 16,
     "net_arch": (16, 16),
     "target_update_interval": 50,
-    "exploration_steps": 300,
+    "horizon": 600,
+    "exploration_fraction": 0.5,
     "buffer_size": 250,
     "learning_rate_final": None,
 }
@@ -53,7 +54,8 @@ def test_resume_in_a_fresh_process_equals_an_unbroken_run(tmp_path):
     unbroken = deterministic(lambda: make().learn(600))
     path = tmp_path / "dqn.safetensors"
     deterministic(lambda: make().learn(333)).save(path)  # mid-episode, mid-schedule
-    assert load_file(path).state["episode"]["in_progress"]
+    episode = load_file(path).state["episode"]
+    assert episode["in_progress"] and episode["start_rng"] is not None  # not the first episode
     result = subprocess.run(
         [sys.executable, "-c", RESUME, str(path), "267"],
         capture_output=True,
@@ -76,7 +78,7 @@ def test_resume_in_a_fresh_process_equals_an_unbroken_run(tmp_path):
     )
     assert resumed.replay_buffer.position == unbroken.replay_buffer.position
     assert resumed.exploration_rate == unbroken.exploration_rate
-    np.testing.assert_array_equal(resumed._observation, unbroken._observation)
+    np.testing.assert_array_equal(resumed.progress.observation, unbroken.progress.observation)
 
 
 def test_save_and_load_keep_everything(tmp_path):
@@ -109,7 +111,8 @@ def test_pendulum_checkpoint_keeps_the_cem_generator(tmp_path):
         "gradient_steps": 1,
         "batch_size": 8,
         "net_arch": (8,),
-        "exploration_steps": 50,
+        "horizon": 200,
+        "exploration_fraction": 0.25,
     }
     agent = DQN(env, seed=0, **settings).learn(70)
     path = tmp_path / "pendulum.safetensors"
@@ -119,6 +122,38 @@ def test_pendulum_checkpoint_keeps_the_cem_generator(tmp_path):
     loaded.learn(40)
     for a, b in zip(agent.q_network.parameters(), loaded.q_network.parameters(), strict=False):
         assert torch.equal(a, b)
+
+
+def test_a_checkpoint_inside_the_first_episode_resumes_exactly(tmp_path, assert_same_learner):
+    def make():
+        return DQN(gym.make("CartPole-v1"), seed=3, **SETTINGS)
+
+    unbroken = make().learn(130)
+    path = tmp_path / "first.safetensors"
+    make().learn(6).save(path)
+    episode = load_file(path).state["episode"]
+    assert episode["in_progress"] and episode["start_rng"] is None  # reset with env_seed(3)
+    assert_same_learner(unbroken, DQN.load(path).learn(124))
+
+
+def test_a_checkpoint_between_episodes_continues_the_env_generator(tmp_path, assert_same_learner):
+    def make():
+        return DQN(gym.make("CartPole-v1"), seed=4, **SETTINGS)
+
+    first = make().learn(episodes=3)
+    assert first.progress.observation is None
+    path = tmp_path / "between.safetensors"
+    first.save(path)
+    assert_same_learner(make().learn(episodes=5), DQN.load(path).learn(episodes=2))
+
+
+def test_a_saved_action_outside_the_space_is_refused():
+    from rlcore.deep.loop import progress_from_dict, progress_to_dict
+
+    agent = DQN(gym.make("CartPole-v1"), seed=0, **SETTINGS).learn(10)
+    arrays, metadata = progress_to_dict(agent, np.array([0, 1, 7]))
+    with pytest.raises(ValueError, match=r"saved action 7 is outside the space Discrete\(2\)"):
+        progress_from_dict(agent, arrays, metadata)
 
 
 def test_unregistered_env_needs_env_argument(tmp_path):

@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -134,3 +136,38 @@ def test_a_bad_budget_is_refused_naming_the_value():
     with pytest.raises(ValueError, match="learn needs total_steps or episodes"):
         agent.learn()
     assert agent.num_timesteps == 0
+
+
+def test_the_default_regressor_takes_the_configuration_settings():
+    from rlcore.deep import FittedQConfig
+
+    config = FittedQConfig(net_arch=(8,), learning_rate=1e-2, batch_size=16, epochs=2, min_steps=3)
+    agent = FittedQ(HallwayEnv(), config=config, seed=0)
+    regressor = agent.regressor
+    assert (regressor.hidden, regressor.learning_rate, regressor.batch_size) == ((8,), 1e-2, 16)
+    assert (regressor.epochs, regressor.min_steps) == (2, 3)
+    default = MLPRegressor()
+    assert default.hidden == FittedQConfig().net_arch  # one default, the configuration's
+    assert FittedQ(HallwayEnv(), gamma=0.5, config=config).config == replace(config, gamma=0.5)
+
+
+def test_learning_in_pieces_equals_learning_at_once(assert_same_learner):
+    def make():
+        return FittedQ(HallwayEnv(), points_per_iteration=20, gamma=0.9, net_arch=(8,),
+                       min_steps=10, seed=2)
+
+    whole = make().learn(70)
+    pieces = make().learn(33)
+    assert pieces.progress.observation is not None  # the split falls inside an episode
+    pieces.learn(37)
+    assert_same_learner(whole, pieces)
+
+
+def test_a_schedule_for_epsilon_is_saved_and_loaded(tmp_path):
+    from rlcore.schedules import Linear
+
+    agent = FittedQ(HallwayEnv(), points_per_iteration=20, epsilon=Linear(1.0, 0.1, 50),
+                    net_arch=(8,), min_steps=5, seed=0).learn(30)
+    agent.save(tmp_path / "fq.safetensors")
+    loaded = FittedQ.load(tmp_path / "fq.safetensors", env=HallwayEnv())
+    assert loaded.config == agent.config and loaded.epsilon == Linear(1.0, 0.1, 50)

@@ -91,9 +91,9 @@ def test_box_observations_are_used_as_they_are():
 
 
 def test_same_seed_same_weights_and_different_seeds_differ():
-    first = build_q_network("shared", OBS, ACT, seed=1).state_dict()
-    second = build_q_network("shared", OBS, ACT, seed=1).state_dict()
-    third = build_q_network("shared", OBS, ACT, seed=2).state_dict()
+    first = build_q_network("shared", OBS, ACT, net_arch=[4], seed=1).state_dict()
+    second = build_q_network("shared", OBS, ACT, net_arch=[4], seed=1).state_dict()
+    third = build_q_network("shared", OBS, ACT, net_arch=[4], seed=2).state_dict()
     assert all(torch.equal(first[k], second[k]) for k in first)
     assert not all(torch.equal(first[k], third[k]) for k in first)
 
@@ -139,12 +139,14 @@ def test_box_actions_run_through_cem(architecture):
 def test_per_state_on_cartpole_is_refused_naming_the_space():
     env = gym.make("CartPole-v1")
     with pytest.raises(ValueError, match=r"per_state.*Box\("):
-        build_q_network("per_state", env.observation_space, env.action_space)
+        build_q_network("per_state", env.observation_space, env.action_space, net_arch=[4])
 
 
 def test_per_state_on_a_large_state_space_is_refused():
     with pytest.raises(ValueError, match=f"Discrete\\({MAX_PER_STATE_STATES + 1}\\)"):
-        build_q_network("per_state", gym.spaces.Discrete(MAX_PER_STATE_STATES + 1), ACT)
+        build_q_network(
+            "per_state", gym.spaces.Discrete(MAX_PER_STATE_STATES + 1), ACT, net_arch=[4]
+        )
 
 
 @pytest.mark.parametrize(
@@ -161,7 +163,7 @@ def test_unsupported_spaces_and_layouts_are_refused(
     observation_space, action_space, architecture, pattern
 ):
     with pytest.raises(ValueError, match=pattern):
-        build_q_network(architecture, observation_space, action_space)
+        build_q_network(architecture, observation_space, action_space, net_arch=[4])
 
 
 def test_bad_net_arch_is_refused():

@@ -6,12 +6,6 @@ import dataclasses
 
 import pytest
 
-from rlcore.experiments.experiment_file import (
-    builtin_suite,
-    builtin_suite_text,
-    load_experiment,
-    parse_experiment,
-)
 from rlcore.bandits.config import (
     EpsilonGreedyConfig,
     ExploreThenCommitConfig,
@@ -19,13 +13,19 @@ from rlcore.bandits.config import (
     ThompsonSamplingConfig,
 )
 from rlcore.configuration import config_from_dict
+from rlcore.experiments.experiment_file import (
+    builtin_suite,
+    builtin_suite_text,
+    load_experiment,
+    parse_experiment,
+)
 from rlcore.experiments.registry import LEARNERS, SolverConfig
+from rlcore.experiments.spec import ExperimentError, RunSpec, expand_runs
 from rlcore.model_based.config import DynaQConfig, ModelBasedConfig, PrioritizedSweepingConfig
 from rlcore.policy_search.config import FiniteDifferenceConfig, ReinforceConfig
 from rlcore.schedules import VisitCount
-from rlcore.tabular.config import TabularConfig
-from rlcore.experiments.spec import ExperimentError, RunSpec, expand_runs
 from rlcore.seeding import spawn_seeds
+from rlcore.tabular.config import TabularConfig
 
 GRID = """
 [experiment]

@@ -100,7 +100,9 @@ BAD_FILES = {
         _env('{ id = "FrozenLake-v1", kwargs = { map_name = "9x9" } }'),
         "'9x9'",
     ),
-    "gamma above 1": (_learner(f"{LEARNER}\ngamma = 1.5"), "gamma must be a number in [0, 1]; got 1.5"),
+    "gamma above 1": (
+        _learner(f"{LEARNER}\ngamma = 1.5"), "gamma must be a number in [0, 1]; got 1.5"
+    ),
     "learning rate above 1": (
         _learner(f"{LEARNER}\nlearning_rate = [0.5, 2]"),
         "learning_rate must stay in [0, 1]; got 2",

@@ -188,9 +188,9 @@ HUGE: dict[str, list[Callable[[dict[str, Any]], None]]] = {
     "model-based": [],
     "dqn": [_set("config", "buffer_size", value=10**10),
             _set("config", "net_arch", value=[10**5, 10**5])],
-    "fitted-q": [_set("config", "regressor", "hidden", value=[10**6])],
-    "reinforce": [_set("config", "policy", "config", "hidden_sizes", value=[10**6])],
-    "finite-difference": [_set("config", "policy", "config", "observation_size", value=10**9)],
+    "fitted-q": [_set("state", "regressor", "settings", "hidden", value=[10**6])],
+    "reinforce": [_set("state", "policy", "config", "hidden_sizes", value=[10**6])],
+    "finite-difference": [_set("state", "policy", "config", "observation_size", value=10**9)],
     "ucb1": [_set("config", "num_arms", value=10**12)],
     "linucb": [_set("config", "dimension", value=10**6)],
 }

@@ -162,14 +162,14 @@ def test_resume_halfway_through_an_estimate_or_batch(tmp_path, name):
 
 def test_the_configuration_is_declared_once_and_saved_whole(tmp_path):
     learner = FiniteDifference(gym.make("CartPole-v1"), step_size=0.5, seed=1)
-    assert learner.config == FiniteDifferenceConfig(policy="linear_softmax", step_size=0.5)
+    assert learner.config == FiniteDifferenceConfig(step_size=0.5)  # policy "auto", as given
     same = FiniteDifference(gym.make("CartPole-v1"), config=FiniteDifferenceConfig(step_size=0.5),
                             seed=1)
     assert same.config == learner.config
     learner.learn(episodes=3).save(tmp_path / "fd.safetensors")
-    expected = {"seed": 1, **config_to_dict(learner.config)}
-    expected["policy"] = {"name": "linear_softmax", "config": learner.policy.config()}
-    assert load_file(tmp_path / "fd.safetensors").config == expected
+    saved = load_file(tmp_path / "fd.safetensors")
+    assert saved.config == {"seed": 1, **config_to_dict(learner.config)}
+    assert saved.state["policy"] == {"name": "linear_softmax", "config": learner.policy.config()}
     assert FiniteDifference.load(tmp_path / "fd.safetensors").config == learner.config
 
 
