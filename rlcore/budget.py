@@ -59,7 +59,15 @@ from typing import Any, Literal
 
 from rlcore.validation import check_integer
 
-__all__ = ["Budget", "CallbackPoints", "StopReason", "StoppingRules", "check_budget"]
+__all__ = [
+    "Budget",
+    "CallbackPoints",
+    "EpisodeRecord",
+    "RecordsEpisodes",
+    "StopReason",
+    "StoppingRules",
+    "check_budget",
+]
 
 
 @dataclass(frozen=True)
@@ -83,6 +91,35 @@ class Budget:
         if required and total_steps is None and episodes is None:
             raise ValueError("learn needs total_steps or episodes (or both); got neither")
         return cls(total_steps, episodes)
+
+
+@dataclass
+class EpisodeRecord:
+    """The finished episodes of a learner's loop, kept in its ``progress`` and its checkpoint.
+
+    Each learner family's loop state extends it with where its episode in progress stands.
+    """
+
+    returns: list[float] = field(default_factory=list)
+    """The undiscounted return of every finished episode: the reward earned while learning."""
+    lengths: list[int] = field(default_factory=list)
+    """The length of every finished episode."""
+
+
+class RecordsEpisodes:
+    """A learner whose ``progress`` is an :class:`EpisodeRecord`: the protocol's two views."""
+
+    progress: EpisodeRecord
+
+    @property
+    def episode_returns(self) -> list[float]:
+        """The undiscounted return of every finished episode (``progress.returns``)."""
+        return self.progress.returns
+
+    @property
+    def episode_lengths(self) -> list[int]:
+        """The length of every finished episode (``progress.lengths``)."""
+        return self.progress.lengths
 
 
 def check_budget(total_steps: Any, episodes: Any) -> tuple[int | None, int | None]:

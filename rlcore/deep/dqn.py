@@ -32,7 +32,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from rlcore.budget import Budget
+from rlcore.budget import Budget, RecordsEpisodes
 from rlcore.configuration import build_config
 from rlcore.deep.config import DQNConfig
 from rlcore.deep.loop import EpisodeProgress, greedy_policy, run_loop
@@ -46,7 +46,7 @@ from rlcore.validation import check_discrete, check_env, check_seed
 __all__ = ["DQN"]
 
 
-class DQN:
+class DQN(RecordsEpisodes):
     """Deep Q-learning (Mnih et al., 2015) in any of the chapter's network layouts.
 
     Minimises (1 / n) sum_i (y_i - Q(s_i, a_i; theta))^2 over replayed batches, with
@@ -70,6 +70,9 @@ class DQN:
     (2,)
 
     """
+
+    progress: EpisodeProgress
+    """Where the loop stands (public; the checkpoint saves it)."""
 
     def __init__(
         self,
@@ -186,16 +189,6 @@ class DQN:
     def exploration_rate(self) -> float:
         """Epsilon at the current step."""
         return self.exploration(self.num_timesteps)
-
-    @property
-    def episode_returns(self) -> list[float]:
-        """The undiscounted return of every finished episode (``progress.returns``)."""
-        return self.progress.returns
-
-    @property
-    def episode_lengths(self) -> list[int]:
-        """The length of every finished episode (``progress.lengths``)."""
-        return self.progress.lengths
 
     def act(self, observation: Any) -> Any:
         """Epsilon-greedy: uniform random before ``learning_starts`` and w.p. epsilon."""

@@ -28,7 +28,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from rlcore.budget import Budget
+from rlcore.budget import Budget, RecordsEpisodes
 from rlcore.configuration import build_config
 from rlcore.deep.config import FittedQConfig
 from rlcore.deep.loop import EpisodeProgress, greedy_policy, run_loop
@@ -41,7 +41,7 @@ from rlcore.validation import check_discrete, check_env, check_seed
 __all__ = ["FittedQ"]
 
 
-class FittedQ:
+class FittedQ(RecordsEpisodes):
     """Fitted Q-learning with a pluggable regressor (a torch MLP by default).
 
     Each round: Q_new = fit({((s, a), r + gamma (1 - terminated) max_a' Q_old(s', a'))} over
@@ -62,6 +62,9 @@ class FittedQ:
             ``config``'s (``points_per_iteration``, ``gamma``, ``epsilon``, ...).
 
     """
+
+    progress: EpisodeProgress
+    """Where the loop stands (public; the checkpoint saves it)."""
 
     def __init__(
         self,
@@ -118,16 +121,6 @@ class FittedQ:
     def points_per_iteration(self) -> int:
         """m, the experiences gathered per round (``config.points_per_iteration``)."""
         return self.config.points_per_iteration
-
-    @property
-    def episode_returns(self) -> list[float]:
-        """The undiscounted return of every finished episode (``progress.returns``)."""
-        return self.progress.returns
-
-    @property
-    def episode_lengths(self) -> list[int]:
-        """The length of every finished episode (``progress.lengths``)."""
-        return self.progress.lengths
 
     # -- features -------------------------------------------------------------------------
     def _encode_states(self, observations: Any) -> np.ndarray:

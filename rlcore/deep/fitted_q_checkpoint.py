@@ -4,8 +4,8 @@ Only the default :class:`~rlcore.deep.regressors.MLPRegressor` can be saved (a c
 regressor could only be stored by pickling it, which rlcore never does). The file's
 configuration is ``{"seed": seed, **config_to_dict(config)}``; its state holds the
 regressor's own settings and seed (an MLPRegressor passed in may differ from the
-configuration's), its fit count and target scale. As for DQN, the episode in progress is rebuilt on load by
-retaking its actions (:func:`rlcore.deep.loop.progress_from_dict`).
+configuration's), its fit count and target scale. As for DQN, the episode in progress is
+rebuilt on load by retaking its actions (:func:`rlcore.deep.loop.progress_from_dict`).
 """
 
 from __future__ import annotations

@@ -25,7 +25,7 @@ import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
-from rlcore.budget import Budget, CallbackPoints
+from rlcore.budget import Budget, CallbackPoints, EpisodeRecord
 from rlcore.seeding import env_seed, generator_from_state, generator_state
 from rlcore.validation import check_discrete
 
@@ -40,7 +40,7 @@ __all__ = [
 
 
 @dataclass
-class EpisodeProgress:
+class EpisodeProgress(EpisodeRecord):
     """Where the loop stands: the episode in progress (if any) and the finished ones."""
 
     observation: Any = None
@@ -53,10 +53,6 @@ class EpisodeProgress:
     """Whether the env has had its first reset, seeded with ``env_seed(learner.seed)``."""
     start_rng: dict[str, Any] | None = None
     """The env generator's state just before this episode's reset (None: the first episode)."""
-    returns: list[float] = field(default_factory=list)
-    """The undiscounted return of every finished episode."""
-    lengths: list[int] = field(default_factory=list)
-    """The length of every finished episode."""
 
 
 class LoopLearner(Protocol):

@@ -21,6 +21,7 @@ from typing import Any, ClassVar, TypeVar, cast
 import gymnasium as gym
 import numpy as np
 
+from rlcore.budget import RecordsEpisodes
 from rlcore.configuration import config_from_dict, config_to_dict
 from rlcore.envs import env_for_file
 from rlcore.exploration import EpsilonGreedy
@@ -54,7 +55,7 @@ def generator_seeds(seed: int, count: int) -> list[int]:
     return [child for index, child in enumerate(children) if index != ENV_CHILD]
 
 
-class ModelLearner:
+class ModelLearner(RecordsEpisodes):
     """Base of the model-based learners: the loop, greedy policy, diagnostics and saving.
 
     Subclasses set ``config_class``, build ``config`` with
@@ -142,16 +143,6 @@ class ModelLearner:
     def policy(self) -> np.ndarray:
         """The greedy policy (S,) of the current Q-values."""
         return greedy_policy(self._q_values)
-
-    @property
-    def episode_returns(self) -> list[float]:
-        """Undiscounted return of every finished episode: the reward earned while learning."""
-        return self.progress.returns
-
-    @property
-    def episode_lengths(self) -> list[int]:
-        """Length of every finished episode."""
-        return self.progress.lengths
 
     @property
     def num_timesteps(self) -> int:

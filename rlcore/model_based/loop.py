@@ -18,13 +18,13 @@ episode and resumed equals one that was never stopped.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import gymnasium as gym
 from tqdm import tqdm
 
-from rlcore.budget import Budget, CallbackPoints
+from rlcore.budget import Budget, CallbackPoints, EpisodeRecord
 from rlcore.envs import TabularEnv
 from rlcore.seeding import env_seed, generator_from_state, generator_state
 
@@ -38,7 +38,7 @@ __all__ = [
 
 
 @dataclass
-class EpisodeProgress:
+class EpisodeProgress(EpisodeRecord):
     """Where the loop stands: the episode in progress (if any) and the steps taken."""
 
     steps: int = 0
@@ -53,10 +53,6 @@ class EpisodeProgress:
     """Steps of the episode in progress so far."""
     env_seeded: bool = False
     """Whether the env's first reset (the seeded one) has happened."""
-    returns: list[float] = field(default_factory=list)
-    """The return of every finished episode."""
-    lengths: list[int] = field(default_factory=list)
-    """The length of every finished episode."""
 
 
 class LoopLearner(Protocol):

@@ -32,7 +32,7 @@ import dataclasses
 import itertools
 import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol, TypeVar
 
 import gymnasium as gym
@@ -40,7 +40,7 @@ import numpy as np
 from scipy.signal import lfilter
 from tqdm import tqdm
 
-from rlcore.budget import Budget, CallbackPoints
+from rlcore.budget import Budget, CallbackPoints, EpisodeRecord, RecordsEpisodes
 from rlcore.configuration import build_config, config_from_dict, config_to_dict
 from rlcore.envs import env_for_file
 from rlcore.policy_search.policies import POLICIES, make_policy, policy_class
@@ -86,15 +86,11 @@ def discounted_returns(rewards: Any, gamma: float) -> np.ndarray:
 
 
 @dataclass
-class LoopProgress:
+class LoopProgress(EpisodeRecord):
     """Where the whole-episode loop stands: kept on the learner as ``progress``, and saved."""
 
     steps: int = 0
     """Environment steps run in all calls (the learner's ``num_timesteps``)."""
-    returns: list[float] = field(default_factory=list)
-    """The undiscounted return of every finished episode."""
-    lengths: list[int] = field(default_factory=list)
-    """The length of every finished episode."""
     overshoot: int = 0
     """Steps the last call ran past its step budget; they count toward the next call's."""
     env_seeded: bool = False
@@ -151,12 +147,15 @@ def run_episodes(
     progress.overshoot = 0 if step_goal is None else max(0, progress.steps - step_goal)
 
 
-class PolicySearchLearner:
+class PolicySearchLearner(RecordsEpisodes):
     """Acting, seeding and the episode statistics that both policy-search learners share.
 
     A subclass names its configuration class (``config_class``) and gives ``run_episode``,
     ``learn``, ``save`` and ``load``.
     """
+
+    progress: LoopProgress
+    """Where the loop stands (public; the checkpoint saves it)."""
 
     algorithm: ClassVar[str] = ""
     auto_policy: ClassVar[str] = "linear_softmax"  # what policy="auto" means for Box observations
@@ -203,16 +202,6 @@ class PolicySearchLearner:
     def num_timesteps(self) -> int:
         """Environment steps run in all calls of ``learn``."""
         return self.progress.steps
-
-    @property
-    def episode_returns(self) -> list[float]:
-        """The undiscounted return of every finished episode (the reward earned learning)."""
-        return self.progress.returns
-
-    @property
-    def episode_lengths(self) -> list[int]:
-        """The length of every finished episode."""
-        return self.progress.lengths
 
     # -- acting -----------------------------------------------------------------------------
     def act(self, observation: Any) -> Any:

@@ -202,7 +202,7 @@ def test_dqn_in_an_experiment_ends_where_dqn_alone_ends(tmp_path: Path) -> None:
     _deterministic("dqn")
     run_experiment(experiment, tmp_path / "run", backend="serial", progress=False)
     with ResultsStore(tmp_path / "run" / "results.sqlite") as store:
-        runs = sorted(store.runs(), key=lambda run: run["seed_index"])
+        runs = sorted(store.runs(), key=lambda run: run["key"])
         finals = [store.metric_rows(run["id"], "eval/greedy_return")[-1] for run in runs]
     (entry,) = experiment.grids[0].learners
     assert entry.config.horizon == 50_000  # the run's whole budget
