@@ -49,4 +49,10 @@ def csr_matvec_add(matrix: Any, x: np.ndarray, out: np.ndarray) -> None:
     """``out += matrix @ x`` in place, for a scipy CSR ``matrix`` with ``out.shape[0]`` rows."""
     if matrix.shape[0] != out.shape[0] or matrix.shape[1] != x.shape[0]:
         raise ValueError(f"shapes {matrix.shape}, {x.shape} and {out.shape} do not fit")
-    _compiled()(matrix.indptr, matrix.indices, matrix.data, x, out)
+    # CSR indices are never negative: seen unsigned (no copy), Numba skips the wraparound
+    # test of signed indices, which otherwise makes the loop about 1.5 times slower.
+    _compiled()(_unsigned(matrix.indptr), _unsigned(matrix.indices), matrix.data, x, out)
+
+
+def _unsigned(indices: np.ndarray) -> np.ndarray:
+    return indices.view(np.uint64 if indices.dtype.itemsize == 8 else np.uint32)
