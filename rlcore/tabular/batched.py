@@ -41,9 +41,9 @@ from rlcore.envs import TabularEnv
 from rlcore.exploration import EpsilonGreedy
 from rlcore.mdp import TabularMDP, value_iteration
 from rlcore.schedules import Constant, Schedule, VisitCount
-from rlcore.seeding import env_seed, make_rng
+from rlcore.seeding import ENV_CHILD, make_rng, spawn_seeds
 from rlcore.tabular.config import TabularConfig, exploration_settings
-from rlcore.tabular.learners import LEARNERS, TabularLearner, explore_seed
+from rlcore.tabular.learners import EXPLORE_CHILD, LEARNERS, TabularLearner
 from rlcore.tabular.simulator import TabularSimulator, fast_path_env
 from rlcore.validation import check_integer, check_number
 
@@ -182,8 +182,10 @@ class _Batch:
         self.kernel = compiled_kernel(algorithm, mdp.num_actions)
         self.chunk = int(np.clip(EPISODE_RECORDS // num_seeds, 1, 1024))  # steps per call
         block = int(np.clip(STREAM_UNIFORMS // num_seeds, 8, 4096))
-        self.explore = SeedStreams([make_rng(explore_seed(int(seed))) for seed in seeds], block)
-        self.env = SeedStreams([make_rng(env_seed(int(seed))) for seed in seeds], block)
+        children = [spawn_seeds(int(seed), max(EXPLORE_CHILD, ENV_CHILD) + 1) for seed in seeds]
+        # one spawn per seed gives both: explore_seed(seed) and env_seed(seed), as single runs
+        self.explore = SeedStreams([make_rng(child[EXPLORE_CHILD]) for child in children], block)
+        self.env = SeedStreams([make_rng(child[ENV_CHILD]) for child in children], block)
         self.q = np.full((num_seeds, mdp.num_states, mdp.num_actions), float(q_init))
         self.visits = np.zeros(self.q.shape, dtype=np.int64)
         initial_cumulative = self.model[-1]
