@@ -39,7 +39,16 @@ class Learner(Protocol):
         callback: Callable[..., Any] | None = None,
         progress: bool = False,
     ) -> Learner:
-        """Run the loop against the learner's environment."""
+        """Run the loop against the learner's environment: the contract of :mod:`rlcore.budget`.
+
+        ``total_steps`` more steps and/or ``episodes`` more finished episodes, whichever ends
+        first (step learners stop exactly at the step budget; whole-episode learners at the
+        first episode end at or after it, the overshoot counted toward the next call).
+        ``callback(learner)`` is called before the first step and at the points
+        :class:`rlcore.budget.CallbackPoints` names (every ``callback.every`` steps, every
+        ``callback.every_episodes`` episode ends); returning False stops. ``learn(a);
+        learn(b)`` gives the same learner as ``learn(a + b)``.
+        """
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Save everything needed to resume, atomically, with no code in the file."""
