@@ -52,21 +52,30 @@ missing=()
 for extra in "${wanted[@]+"${wanted[@]}"}"; do
   grep -qx "$extra" <<< "$installed" || missing+=("$extra")
 done
-if [ -n "$installed" ] && [ ${#missing[@]} -eq 0 ]; then
+if grep -qx core <<< "$installed" && [ ${#missing[@]} -eq 0 ]; then
   exit 0  # everything asked for is there
 fi
 
 if [ ! -x .venv/bin/python ]; then
   echo "setting up .venv: a virtual environment of $("$python" --version 2>&1)" >&2
   "$python" -m venv .venv
+  pip_major=$(.venv/bin/python -m pip --version | cut -d' ' -f2 | cut -d. -f1)
+  if [ "$pip_major" -lt 23 ]; then
+    echo "upgrading the environment's pip (it is older than 23)" >&2
+    .venv/bin/python -m pip install --quiet --disable-pip-version-check --upgrade "pip>=23"
+  fi
 fi
 keep=()
-if [ -z "$installed" ]; then
+if ! grep -qx core <<< "$installed"; then
   echo "installing $(describe core)" >&2
   # extras installed before a change of pyproject.toml or constraints.txt are kept
-  [ -f "$stamp" ] && while read -r extra; do keep+=("$extra"); done < <(tail -n +2 "$stamp")
+  [ -f "$stamp" ] && while read -r extra; do
+    [ -n "$extra" ] && [ "$extra" != core ] && keep+=("$extra")
+  done < <(tail -n +2 "$stamp")
 else
-  while read -r extra; do [ -n "$extra" ] && keep+=("$extra"); done <<< "$installed"
+  while read -r extra; do
+    [ -n "$extra" ] && [ "$extra" != core ] && keep+=("$extra")
+  done <<< "$installed"
 fi
 for extra in "${missing[@]+"${missing[@]}"}"; do
   echo "adding rlcore[$extra]: $(describe "$extra")" >&2
@@ -75,5 +84,5 @@ all=$(printf '%s\n' "${keep[@]+"${keep[@]}"}" "${missing[@]+"${missing[@]}"}" | 
 spec="."
 [ -n "$all" ] && spec=".[$(paste -sd, <<< "$all")]"
 pip_install -e "$spec" >&2
-{ echo "$hash"; [ -n "$all" ] && echo "$all"; } > "$stamp"
+{ echo "$hash"; echo core; [ -n "$all" ] && echo "$all"; } > "$stamp"
 echo "environment ready: .venv ($(du -sh .venv | cut -f1))" >&2
