@@ -4,5 +4,5 @@
 # Extra arguments go to pytest, e.g. `bash scripts/test.sh -m slow` for the large-budget tests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/venv.sh "dev,deep,ray,play"
+bash scripts/venv.sh "dev,deep,ray,play,docs"
 exec .venv/bin/python -m pytest "$@"
