@@ -1,7 +1,9 @@
 """The ``rlcore`` command line: one click group, one module per command.
 
 Each command module defines a ``click.Command``; :data:`COMMANDS` lists them, so adding a
-command adds one import and one row.
+command adds one import and one row. Help texts are shown as plain text (the docstrings'
+reST markup removed, :mod:`rlcore.cli.help_text`), and a mistyped command, learner or
+choice gets a suggestion (:mod:`rlcore.cli.suggestions`).
 
 A user's mistake (a bad value, file, folder or env keyword argument; a size that cannot fit
 in memory) is printed as one line, ``Error: ...``, naming the value, with a non-zero exit
@@ -23,13 +25,18 @@ from rlcore.cli.bandit import bandit
 from rlcore.cli.bench import bench
 from rlcore.cli.evaluate import evaluate
 from rlcore.cli.experiment import experiment
+from rlcore.cli.help_text import clean_help
+from rlcore.cli.play import play
 from rlcore.cli.report import report
 from rlcore.cli.solve import solve
+from rlcore.cli.suggestions import SuggestingGroup
 from rlcore.cli.train import train
 
 __all__ = ["COMMANDS", "USER_ERRORS", "main"]
 
-COMMANDS: tuple[click.Command, ...] = (solve, train, evaluate, bandit, experiment, report, bench)
+COMMANDS: tuple[click.Command, ...] = (
+    solve, train, evaluate, play, bandit, experiment, report, bench
+)
 
 #: Exceptions that report a user's mistake (the library's convention: the message names it).
 USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, OSError, MemoryError, ArithmeticError)
@@ -40,7 +47,7 @@ def _fail(message: str, code: int = 1) -> NoReturn:
     sys.exit(code)
 
 
-class _Commands(click.Group):
+class _Commands(SuggestingGroup):
     """The group, with every user error printed as one ``Error:`` line."""
 
     def main(
@@ -77,3 +84,4 @@ def main() -> None:
 
 for _command in COMMANDS:
     main.add_command(_command)
+clean_help(main)

@@ -1,6 +1,11 @@
 """``rlcore bandit``: play a bandit agent over many seeds and report regret against the bound.
 
 Example: ``rlcore bandit --agent thompson --means 0.1,0.5,0.9 --horizon 100000 --seeds 100``.
+
+The final regret is printed as its mean over seeds with the 95% bootstrap interval over the
+seeds (:mod:`rlcore.cli.intervals`, the interval every command prints), beside the
+Lai-Robbins bound, an asymptotic lower bound: at a finite horizon a good agent's regret can
+lie below it.
 """
 
 from __future__ import annotations
@@ -21,11 +26,12 @@ from rlcore.bandits import (
     ExploreThenCommit,
     ThompsonSampling,
     lai_robbins_bound,
-    regret_interval,
     run_bandit,
     run_bandit_batch,
 )
 from rlcore.cli.environments import check_output_file
+from rlcore.cli.intervals import bootstrap_estimate, interval_name, interval_text, number_text
+from rlcore.cli.suggestions import SuggestingChoice
 from rlcore.envs.bandits import BernoulliBandit
 from rlcore.seeding import spawn_seeds
 
@@ -97,7 +103,8 @@ def _play(
 
 
 @click.command("bandit")
-@click.option("--agent", type=click.Choice(sorted(AGENTS)), default="thompson", show_default=True)
+@click.option("--agent", type=SuggestingChoice(sorted(AGENTS)), default="thompson",
+              show_default=True)
 @click.option("--means", callback=_parse_means, default="0.1,0.5,0.9", show_default=True,
               help="Comma-separated Bernoulli means, one per arm.")
 @click.option("--horizon", type=click.IntRange(min=1), default=10_000, show_default=True)
@@ -123,12 +130,19 @@ def bandit(
         )
     options = {"epsilon": epsilon, "explore_steps": explore_steps}
     result = _play(means, agent, options, horizon, seeds, seed, online)
-    mean, low, high = regret_interval(result.final_regret)
+    estimate = bootstrap_estimate(result.final_regret.tolist())
+    interval = interval_text(estimate)
     bound = lai_robbins_bound(means, horizon)
     click.echo(f"agent {agent}, means {means}, horizon {horizon}, {seeds} seeds")
-    click.echo(f"final regret: mean {mean:.2f}, 95% interval [{low:.2f}, {high:.2f}]")
-    ratio = f"{mean / bound:.2f}" if bound > 0 else "n/a"
-    click.echo(f"Lai-Robbins bound at T={horizon}: {bound:.2f} (regret / bound = {ratio})")
+    click.echo(
+        f"final regret: mean {number_text(estimate.mean)}"
+        + (f", {interval_name(seeds, 'seed')} {interval}" if interval else "")
+    )
+    ratio = f"{estimate.mean / bound:.2f}" if bound > 0 else "n/a"
+    click.echo(
+        f"Lai-Robbins bound at T={horizon}: {bound:.2f} (regret / bound = {ratio}); an "
+        "asymptotic lower bound: finite-horizon regret can lie below it"
+    )
     if plot is not None:
         from rlcore.bandits.plots import plot_regret
 

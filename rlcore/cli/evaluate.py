@@ -1,4 +1,12 @@
-"""``rlcore evaluate MODEL --env ENV_ID``: judge a saved learner, by Monte Carlo and exactly."""
+"""``rlcore evaluate MODEL --env ENV_ID``: judge a saved learner, by Monte Carlo and exactly.
+
+The evaluation-seed rule, shared with ``rlcore train`` (its ``--eval-seed``) and
+``rlcore play``: the greedy episodes' first reset is ``env.reset(seed=SEED)`` (default 0) and
+later resets continue the env's generator (:func:`rlcore.evaluation.evaluate`), so the same
+model, episodes and seed give the same figures in every command, and each prints the seed
+it used. The mean return is printed with its 95% bootstrap interval over the episodes
+(:mod:`rlcore.cli.intervals`).
+"""
 
 from __future__ import annotations
 
@@ -9,17 +17,27 @@ import click
 import numpy as np
 
 from rlcore.cli.environments import env_model, format_policy, make_env, parse_env_kwargs
+from rlcore.cli.intervals import bootstrap_estimate, interval_name, interval_text, number_text
+from rlcore.evaluation import ExactReference
 from rlcore.evaluation import evaluate as monte_carlo
-from rlcore.evaluation import optimality_gap
 from rlcore.experiments.registry import LEARNERS
 from rlcore.saving import load_file
 
-__all__ = ["SAVED_LEARNERS", "evaluate", "load_learner", "print_evaluation"]
+__all__ = [
+    "EVAL_SEED",
+    "SAVED_LEARNERS",
+    "evaluate",
+    "greedy_policy_of",
+    "load_learner",
+    "print_evaluation",
+]
 
 #: Saved class name -> "module:Class" that loads it: the registry's learners of an MDP.
 SAVED_LEARNERS: dict[str, str] = {
     row.class_name: row.learner for row in LEARNERS.values() if row.kind == "mdp"
 }
+#: The default evaluation seed of ``train``, ``evaluate`` and ``play``: the first reset's.
+EVAL_SEED = 0
 
 
 def load_learner(path: str, env: Any) -> Any:
@@ -28,37 +46,53 @@ def load_learner(path: str, env: Any) -> Any:
     if saved.learner not in SAVED_LEARNERS:
         known = ", ".join(SAVED_LEARNERS)
         raise click.ClickException(
-            f"{path!r} holds a {saved.learner}, which rlcore evaluate cannot judge (it judges: "
-            f"{known})"
+            f"{path!r} holds a {saved.learner}, which rlcore cannot load as a learner of an MDP "
+            f"(it loads: {known})"
         )
     module, _, class_name = SAVED_LEARNERS[saved.learner].partition(":")
     return getattr(importlib.import_module(module), class_name).load(path, env=env)
 
 
+def greedy_policy_of(learner: Any, num_states: int) -> np.ndarray:
+    """The learner's greedy policy, shape (S,): its ``policy()``, else ``predict`` per state."""
+    if callable(getattr(learner, "policy", None)):
+        return np.asarray(learner.policy())
+    return np.array([learner.predict(state) for state in range(num_states)])
+
+
 def print_evaluation(
     learner: Any, env_id: str, env_kwargs: dict[str, Any], episodes: int, seed: int
 ) -> None:
-    """Print the greedy policy's Monte Carlo return and, where the model is known, its exact gap."""
+    """Print the greedy policy's Monte Carlo return and, where the model is known, its exact gap.
+
+    The Monte Carlo return is undiscounted; V^pi(s0) and V*(s0) are exact and discounted at
+    the learner's gamma.
+    """
     env = make_env(env_id, env_kwargs)
     result = monte_carlo(learner, env, episodes=episodes, seed=seed)
-    click.echo(
-        f"greedy evaluation: mean return {result.mean_return:.4g} "
-        f"(+/- {result.standard_error:.2g}) over {episodes} episodes"
-    )
+    estimate = bootstrap_estimate(result.returns.tolist())
+    interval = interval_text(estimate)
+    if interval:
+        interval = f", {interval_name(episodes, 'episode')} {interval}"
+    click.echo(f"greedy evaluation: {episodes} episodes from evaluation seed {seed}")
+    click.echo(f"  undiscounted return: mean {number_text(estimate.mean)}{interval}")
     try:
         mdp = env_model(env, getattr(learner, "gamma", None))
     except click.UsageError:
         click.echo("exact optimality gap: not available (the env's model is unknown)")
         return
-    if callable(getattr(learner, "policy", None)):
-        policy = np.asarray(learner.policy())
-    else:
-        policy = np.array([learner.predict(state) for state in range(mdp.num_states)])
+    policy = greedy_policy_of(learner, mdp.num_states)
+    reference = ExactReference(mdp)
+    policy_value = reference.policy_value(policy)
     click.echo("greedy policy:")
     click.echo(format_policy(env, mdp, policy))
     click.echo(
-        f"exact optimality gap V*(s0) - V^pi(s0): {optimality_gap(mdp, policy):.6g} "
-        f"(gamma = {mdp.gamma:g})"
+        f"exact optimality gap V*(s0) - V^pi(s0): "
+        f"{reference.optimal_start_value - policy_value:.6g} (gamma = {mdp.gamma:g})"
+    )
+    click.echo(
+        f"  exact discounted values: V^pi(s0) = {policy_value:.6g}, "
+        f"V*(s0) = {reference.optimal_start_value:.6g}"
     )
 
 
@@ -72,12 +106,19 @@ def print_evaluation(
     metavar="KEY=VALUE",
     help="Keyword argument for gymnasium.make (repeatable).",
 )
-@click.option("--episodes", type=click.IntRange(min=1), default=100, show_default=True)
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--episodes", type=click.IntRange(min=1), default=100, show_default=True,
+              help="Greedy Monte Carlo evaluation episodes.")
+@click.option("--seed", type=click.IntRange(min=0), default=EVAL_SEED, show_default=True,
+              help="Evaluation seed: the first episode's reset seed; later episodes continue "
+              "its generator (the rule of rlcore train's --eval-seed).")
 def evaluate(
     model: str, env_id: str, env_kwargs: tuple[str, ...], episodes: int, seed: int
 ) -> None:
-    """Evaluate the learner saved in MODEL (by ``rlcore train ... --save``) on ENV_ID."""
+    """Evaluate the learner saved in MODEL (by rlcore train ... --save) on ENV_ID.
+
+    Prints the greedy policy's mean undiscounted return with its 95% bootstrap interval over
+    the episodes, and, where the env's model is known, the policy and its exact gap.
+    """
     kwargs = parse_env_kwargs(env_kwargs)
     learner = load_learner(model, make_env(env_id, kwargs))
     click.echo(f"{type(learner).__name__} from {model}")

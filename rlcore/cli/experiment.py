@@ -2,7 +2,10 @@
 
 With no file it runs the built-in suite (the chapter's story in one run). The results store
 and the report go to ``--out`` (default ``runs/<name>-<timestamp>``); running again with the
-same ``--out`` resumes: finished runs are skipped, failed or killed ones redone.
+same ``--out`` resumes: finished runs are skipped, failed or killed ones redone. The command
+ends with a table of each row's final figures, means over seeds with their 95% bootstrap
+intervals (:mod:`rlcore.cli.summary`). ``--list-learners`` lists the learners a file may
+name; ``--list-learners NAME`` one learner's keys, defaults and meanings.
 
 Everything is checked before anything is written
 (:func:`rlcore.experiments.preflight.check_experiment`): a bad file, backend or folder is one
@@ -12,12 +15,15 @@ Everything is checked before anything is written
 from __future__ import annotations
 
 import sys
+import textwrap
 import time
 from pathlib import Path
 
 import click
 
+from rlcore.cli.help_text import plain
 from rlcore.cli.settings import default_text
+from rlcore.cli.summary import experiment_summary
 from rlcore.configuration import describe
 from rlcore.experiments.experiment_file import (
     builtin_suite_text,
@@ -25,7 +31,7 @@ from rlcore.experiments.experiment_file import (
     read_experiment_text,
 )
 from rlcore.experiments.preflight import MAX_RUNS, cells, check_experiment
-from rlcore.experiments.registry import LEARNERS
+from rlcore.experiments.registry import LEARNERS, learner_spec
 from rlcore.experiments.runner import BACKENDS, ExperimentResult, run_experiment
 from rlcore.experiments.spec import Experiment, ExperimentError
 from rlcore.experiments.store import ResultsStore
@@ -79,12 +85,47 @@ def _has_deep_learners(spec: Experiment) -> bool:
 def _list_learners() -> None:
     """Each learner's name, kind and summary, then its settings and their defaults."""
     for name, row in LEARNERS.items():
-        click.echo(f"{name:22s} {row.kind:7s} {row.summary}")
+        click.echo("\n".join(textwrap.wrap(f"{name:22s} {row.kind:7s} {row.summary}", 100,
+                                            subsequent_indent=" " * 31)))
         settings = [
             f"{info.name}={default_text(info.default)}" for info in describe(row.config_type)
         ]
         if settings:
-            click.echo("    " + ", ".join(settings))
+            text = ", ".join(settings)
+            click.echo("\n".join(textwrap.wrap(text, 100, initial_indent="    ",
+                                                subsequent_indent="    ")))
+    click.echo("rlcore experiment --list-learners NAME: one learner's settings and their meaning")
+
+
+def _describe_learner(name: str) -> None:
+    """One learner's settings: key, default and docstring (the configuration's own)."""
+    try:
+        row = learner_spec(name)  # an unknown name: a suggestion and the known names
+    except ValueError as error:
+        raise click.ClickException(str(error)) from None
+    config = row.config_type
+    click.echo(f"{name} ({row.kind}): {plain(row.summary)}")
+    where = "experiment-file keys" + (
+        f", and options of rlcore train {name}" if row.kind == "mdp" else ""
+    )
+    click.echo(f"settings of {config.__name__} ({where}):")
+    infos = describe(config)
+    if not infos:
+        click.echo("  (none)")
+        return
+    keys = max(len("key"), *(len(info.name) for info in infos))
+    defaults = max(len("default"), *(len(default_text(info.default)) for info in infos))
+    indent = " " * (2 + keys + 2 + defaults + 2)
+    click.echo(f"  {'key':{keys}}  {'default':{defaults}}  meaning")
+    for info in infos:
+        first = f"  {info.name:{keys}}  {default_text(info.default):{defaults}}  "
+        meaning = plain(info.doc) or "-"
+        if info.kind == "choice" and not all(choice in meaning for choice in info.choices):
+            meaning += f" (one of: {', '.join(info.choices)})"
+        lines = textwrap.wrap(meaning, max(40, 100 - len(indent))) or [""]
+        click.echo(first + lines[0])
+        for line in lines[1:]:
+            click.echo(indent + line)
 
 
 def _summarise(result: ExperimentResult) -> None:
@@ -93,6 +134,13 @@ def _summarise(result: ExperimentResult) -> None:
         f"{result.failed} failed, in {result.seconds:.1f} s"
     )
     click.echo(f"results store: {result.store}")
+
+
+def _print_table(result: ExperimentResult) -> None:
+    """The final figures of every row (:mod:`rlcore.cli.summary`), after a blank line."""
+    click.echo("")
+    for line in experiment_summary(result.store):
+        click.echo(line)
 
 
 @click.command()
@@ -141,7 +189,16 @@ def _summarise(result: ExperimentResult) -> None:
     help="Torch threads per run for deep learners (default 1 per worker, unless "
     "OMP_NUM_THREADS or RLCORE_TORCH_THREADS is set).",
 )
-@click.option("--list-learners", is_flag=True, help="List the learner names a file may use.")
+@click.option(
+    "--list-learners",
+    "list_learners",
+    is_flag=False,
+    flag_value="",
+    default=None,
+    metavar="[NAME]",
+    help="List the learner names a file may use; with NAME, that learner's keys, defaults "
+    "and meanings.",
+)
 def experiment(
     file: Path | None,
     backend: str,
@@ -153,11 +210,14 @@ def experiment(
     dry_run: bool,
     allow_large: bool,
     threads: int | None,
-    list_learners: bool,
+    list_learners: str | None,
 ) -> None:
     """Run the grid in FILE (TOML), or the built-in suite when FILE is omitted."""
-    if list_learners:
-        _list_learners()
+    if list_learners is not None:
+        if list_learners:
+            _describe_learner(list_learners)
+        else:
+            _list_learners()
         return
     if address is not None and backend != "ray":
         raise click.ClickException("--address needs --backend ray")
@@ -193,9 +253,10 @@ def experiment(
 
 
 def _finish(result: ExperimentResult, folder: Path, report: bool) -> None:
-    """Summary, report, failures; exit 130 when interrupted, 1 when a run failed."""
+    """Counts, report, the final figures, failures; exit 130 if interrupted, 1 if a run failed."""
     _summarise(result)
     if result.interrupted:
+        _print_table(result)
         click.echo(f"stopped early; finished runs are kept. Resume with: --out {folder}", err=True)
         sys.exit(130)
     if report and result.skipped + result.finished == 0:
@@ -205,6 +266,7 @@ def _finish(result: ExperimentResult, folder: Path, report: bool) -> None:
 
         written = write_report(folder)
         click.echo(f"report: {written.html} ({len(written.figures)} figures)")
+    _print_table(result)
     if result.failed:
         _report_failures(result, folder)
         sys.exit(1)

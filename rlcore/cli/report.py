@@ -9,7 +9,6 @@ from pathlib import Path
 
 import click
 
-from rlcore.experiments.report import write_report
 from rlcore.experiments.store import STORE_NAME, ResultsStore, export_tensorboard
 
 __all__ = ["report"]
@@ -50,6 +49,8 @@ def report(
             raise click.ClickException("--errors writes nothing: drop --out, --csv, --tensorboard")
         _print_errors(folder)
         return
+    from rlcore.experiments.report import write_report  # matplotlib: only when drawing
+
     target = out or folder
     written = write_report(folder, out=target)
     click.echo(f"report: {written.html} ({len(written.figures)} figures)")

@@ -1,11 +1,12 @@
 """A learner's configuration dataclass as command-line options, and back.
 
 One option per field (``learning_rate`` -> ``--learning-rate``), typed by the field, with
-its default and its docstring as the help text (:func:`rlcore.configuration.describe`):
+its default and its docstring, as plain text, as the help text
+(:func:`rlcore.configuration.describe`):
 
 - ``bool`` fields are ``--name/--no-name`` flags;
 - ``int``, ``float`` and ``str`` fields take a value, and ``none`` where None is allowed;
-- ``Literal`` fields take one of their choices;
+- ``Literal`` fields take one of their choices (a mistyped one gets a suggestion);
 - ``tuple[int, ...]`` fields take comma-separated integers (``--net-arch 256,256``);
 - number-or-schedule fields take a number or a schedule (``--learning-rate 0.1``,
   ``--epsilon linear:1,0.05,10000``; see :func:`rlcore.schedules.parse_schedule`).
@@ -22,6 +23,8 @@ from typing import Any
 import click
 from click.core import ParameterSource
 
+from rlcore.cli.help_text import plain
+from rlcore.cli.suggestions import SuggestingChoice
 from rlcore.configuration import FieldInfo, config_from_dict, describe
 from rlcore.schedules import SCHEDULE_TYPES, parse_schedule, schedule_text
 
@@ -81,12 +84,12 @@ def default_text(value: Any) -> str:
 
 def _option(info: FieldInfo) -> click.Option:
     flag = "--" + info.name.replace("_", "-")
-    help_text = (info.doc or info.name).replace("``", "")
+    help_text = plain(info.doc or info.name)
     if info.kind == "bool":
         return click.Option([f"{flag}/--no-{flag[2:]}", info.name], default=info.default,
                             show_default=True, help=help_text)
     if info.kind == "choice":
-        kind: click.ParamType = click.Choice(info.choices)
+        kind: click.ParamType = SuggestingChoice(info.choices)
     else:
         name, parse = _PARSERS[info.kind]
         kind = _Text(name, parse, info.optional)

@@ -10,9 +10,12 @@ schedules decay over, e.g. DQN's) gets the run's ``--steps`` unless ``--horizon`
 Deep learners run torch on ``--threads`` threads (default: one, unless ``OMP_NUM_THREADS``
 or ``RLCORE_TORCH_THREADS`` says otherwise; see :mod:`rlcore.experiments.threads`).
 
-At the end the command prints the greedy policy (arrows for grid envs), the return earned
-while learning, a Monte Carlo evaluation of the greedy policy and, where the env's model is
-known, the exact optimality gap V*(s0) - V^pi(s0) at the learner's discount.
+At the end the command prints the (undiscounted) return earned while learning, a Monte Carlo
+evaluation of the greedy policy and, where the env's model is known, the greedy policy
+(arrows for grid envs) and the exact optimality gap V*(s0) - V^pi(s0) at the learner's
+discount. The evaluation follows ``rlcore evaluate``'s seed rule (:mod:`rlcore.cli.evaluate`):
+its first reset uses ``--eval-seed`` (default 0, whatever the training ``--seed``), so
+``rlcore evaluate MODEL --seed 0`` with as many episodes repeats it exactly.
 """
 
 from __future__ import annotations
@@ -23,8 +26,9 @@ import click
 import numpy as np
 
 from rlcore.cli.environments import check_output_file, make_env, parse_env_kwargs
-from rlcore.cli.evaluate import print_evaluation
+from rlcore.cli.evaluate import EVAL_SEED, print_evaluation
 from rlcore.cli.settings import config_from_options, config_options
+from rlcore.cli.suggestions import SuggestingGroup
 from rlcore.experiments.registry import LEARNERS, LearnerSpec
 from rlcore.experiments.threads import use_torch_threads
 
@@ -38,11 +42,16 @@ COMMON_OPTIONS = (
                  help="Environment steps to train for."),
     click.Option(["--episodes"], type=click.IntRange(min=0), default=None,
                  help="Episodes to train for (with --steps: whichever comes first)."),
-    click.Option(["--seed"], type=click.IntRange(min=0), default=0, show_default=True),
+    click.Option(["--seed"], type=click.IntRange(min=0), default=0, show_default=True,
+                 help="Training seed (the learner's and its env's generators)."),
     click.Option(["--save"], type=click.Path(dir_okay=False), default=None,
                  help="Save the trained learner to this .safetensors file."),
     click.Option(["--eval-episodes"], type=click.IntRange(min=1), default=100, show_default=True,
                  help="Greedy Monte Carlo evaluation episodes."),
+    click.Option(["--eval-seed"], type=click.IntRange(min=0), default=EVAL_SEED,
+                 show_default=True,
+                 help="Evaluation seed: the first evaluation episode's reset seed, as rlcore "
+                 "evaluate's --seed."),
     click.Option(["--progress/--no-progress"], default=True, show_default=True),
 )
 
@@ -58,9 +67,9 @@ def _report(learner: Any, env_id: str, env_kwargs: dict[str, Any], options: dict
     click.echo(f"steps: {learner.num_timesteps}   episodes: {len(returns)}")
     if returns:
         last = returns[-100:]
-        click.echo(f"return while learning: mean {np.mean(returns):.4g} over all episodes, "
-                   f"{np.mean(last):.4g} over the last {len(last)}")
-    print_evaluation(learner, env_id, env_kwargs, options["eval_episodes"], options["seed"] + 1)
+        click.echo(f"undiscounted return while learning: mean {np.mean(returns):.4g} over all "
+                   f"episodes, {np.mean(last):.4g} over the last {len(last)}")
+    print_evaluation(learner, env_id, env_kwargs, options["eval_episodes"], options["eval_seed"])
 
 
 def _command(name: str, spec: LearnerSpec) -> click.Command:
@@ -77,9 +86,10 @@ def _command(name: str, spec: LearnerSpec) -> click.Command:
             use_torch_threads(options.get("threads"))
         learner = spec.factory(env, config, options["seed"])
         learner.learn(options["steps"], episodes=options["episodes"], progress=options["progress"])
+        if save is not None:  # before the report: the training is kept whatever happens next
+            learner.save(save)
         _report(learner, options["env_id"], env_kwargs, options)
         if save is not None:
-            learner.save(save)
             click.echo(f"saved to {save}")
 
     extra = (THREADS_OPTION,) if spec.extra == "deep" else ()
@@ -92,7 +102,8 @@ def _command(name: str, spec: LearnerSpec) -> click.Command:
     )
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=SuggestingGroup, noun="learner",
+             context_settings={"help_option_names": ["-h", "--help"]})
 def train() -> None:
     """Train a learner on a Gymnasium env (one subcommand per learner)."""
 

@@ -90,7 +90,14 @@ class HallwayEnv(TabularEnv):
 
     ## Arguments
     ``length=4``, ``left_reward=1.0``, ``goal_reward=1000.0``, ``step_reward=0.0``,
-    ``gamma=0.9`` (the discount of ``env.mdp``), ``max_episode_steps=None``.
+    ``gamma=0.9`` (the discount of ``env.mdp``), ``max_episode_steps=None``,
+    ``render_mode=None`` (``"ansi"``: :meth:`render` returns the hallway as a strip of cells).
+
+    >>> env = HallwayEnv(render_mode="ansi")
+    >>> _ = env.reset(seed=0)
+    >>> _ = env.step(1)
+    >>> print(env.render())
+    +1 | s0 |[b ]| c  | d  | +1000
 
     >>> from rlcore.mdp import value_iteration
     >>> q_star = value_iteration(HallwayEnv().mdp).q_values
@@ -118,3 +125,22 @@ class HallwayEnv(TabularEnv):
         )
         super().__init__(mdp, max_episode_steps=max_episode_steps, render_mode=render_mode)
         self.length = length
+
+    def render(self) -> str | None:
+        """In ``"ansi"`` mode, the strip of cells with the agent's in brackets (else None).
+
+        The two paying exits stand at the ends; once an episode has ended the agent is in
+        none of the cells and the strip ends with ``(end)``.
+        """
+        if self.render_mode != "ansi":
+            return None
+        names = self.mdp.state_names or tuple(str(state) for state in range(self.length + 1))
+        width = max(len(name) for name in names[: self.length])
+        cells = [
+            f"[{name:<{width}}]" if state == self.state else f" {name:<{width}} "
+            for state, name in enumerate(names[: self.length])
+        ]
+        left = float(self.mdp.rewards[0, LEFT])
+        goal = float(self.mdp.rewards[self.length - 1, RIGHT])
+        strip = f"{left:+g} |" + "|".join(cells) + f"| {goal:+g}"
+        return strip + ("  (end)" if self.state == self.length else "")

@@ -9,6 +9,7 @@ The format (read with :mod:`tomllib`; no code, no eval)::
 
     [[grid]]
     name = "q-vs-model"
+    description = "Q-learning against a model-based learner."   # the report prints it
     env = { id = "FrozenLake-v1", kwargs = { is_slippery = true } }
     budget = { steps = 20000 }                 # or episodes = N; bandits: rounds = N
     measure = { eval_every = 1000, eval_episodes = 20, exact = true, epsilon = 0.01 }
@@ -73,6 +74,7 @@ else:  # pragma: no cover - Python 3.10
 __all__ = [
     "builtin_suite",
     "builtin_suite_text",
+    "experiment_descriptions",
     "load_experiment",
     "parse_experiment",
     "read_experiment_text",
@@ -308,10 +310,12 @@ def _axes(
 
 def _grid(check: _Checker, value: Any, key: str, seeds: int) -> GridSpec:
     table = check.table(value, key)
-    check.only(table, key, ("name", "env", "learner", "budget", "measure", "seeds"))
+    allowed = ("name", "description", "env", "learner", "budget", "measure", "seeds")
+    check.only(table, key, allowed)
     name = _slug(
         check.text(table.get("name", key.replace("[", "").replace("]", "")), f"{key}.name")
     )
+    description = _description(check, table.get("description", ""), f"{key}.description")
     raw_envs = table.get("env")
     if isinstance(raw_envs, dict):
         raw_envs = [raw_envs]
@@ -332,7 +336,18 @@ def _grid(check: _Checker, value: Any, key: str, seeds: int) -> GridSpec:
         raise check.fail(f"{key}.budget.{budget.unit}", problem, budget.amount)
     measure = _measure(check, table.get("measure", {}), f"{key}.measure", budget)
     grid_seeds = check.integer(table.get("seeds", seeds), f"{key}.seeds", 1)
-    return GridSpec(name, envs, tuple(learners), budget, measure, grid_seeds)
+    return GridSpec(name, envs, tuple(learners), budget, measure, grid_seeds, description)
+
+
+def _description(check: _Checker, value: Any, key: str) -> str:
+    """A description: a string, its lines joined (a multi-line TOML string reads as prose)."""
+    if not isinstance(value, str):
+        raise check.fail(key, "must be a string", value)
+    return _prose(value)
+
+
+def _prose(value: Any) -> str:
+    return " ".join(value.split()) if isinstance(value, str) else ""
 
 
 def parse_experiment(text: str, *, source: str = "<string>") -> Experiment:
@@ -350,9 +365,7 @@ def parse_experiment(text: str, *, source: str = "<string>") -> Experiment:
     )
     seed = check.integer(header.get("seed", 0), "experiment.seed", 0)
     seeds = check.integer(header.get("seeds", 3), "experiment.seeds", 1)
-    description = header.get("description", "")
-    if not isinstance(description, str):
-        raise check.fail("experiment.description", "must be a string", description)
+    description = _description(check, header.get("description", ""), "experiment.description")
     raw_grids = data.get("grid")
     if not isinstance(raw_grids, list) or not raw_grids:
         raise check.fail("grid", "needs at least one [[grid]] table", raw_grids)
@@ -362,6 +375,37 @@ def parse_experiment(text: str, *, source: str = "<string>") -> Experiment:
     if duplicated:
         raise check.fail("grid.name", "grid names must be unique", duplicated[0])
     return Experiment(name, seed, grids, source, description)
+
+
+def experiment_descriptions(text: str) -> tuple[str, dict[str, str]]:
+    """The experiment's description and each grid's, by grid name, from an experiment file.
+
+    Read leniently, for the report of runs already made (the file was checked when they
+    ran): text that is not TOML gives ``("", {})``, a missing description ``""``.
+
+    >>> experiment_descriptions('''
+    ... [experiment]
+    ... description = "Two grids."
+    ... [[grid]]
+    ... name = "exact"
+    ... description = "The exact   answers."
+    ... [[grid]]
+    ... ''')
+    ('Two grids.', {'exact': 'The exact answers.', 'grid1': ''})
+    """
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError:
+        return "", {}
+    header = data.get("experiment")
+    about = header.get("description", "") if isinstance(header, dict) else ""
+    grids: dict[str, str] = {}
+    raw_grids = data.get("grid")
+    for index, table in enumerate(raw_grids if isinstance(raw_grids, list) else []):
+        name = table.get("name", f"grid{index}") if isinstance(table, dict) else None
+        if isinstance(name, str):
+            grids[_slug(name)] = _prose(table.get("description", ""))
+    return _prose(about), grids
 
 
 def read_experiment_text(path: str | Path) -> str:

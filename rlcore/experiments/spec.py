@@ -115,6 +115,8 @@ class GridSpec:
     budget: Budget | None
     measure: Measure
     seeds: int
+    description: str = ""
+    """What the grid shows, from its ``description`` key (the report prints it)."""
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,9 @@ def test_bandit_command_reports_regret_and_bound(tmp_path):
          "--plot", str(plot)],
     )
     assert result.exit_code == 0, result.output
-    assert "final regret: mean" in result.output and "95% interval" in result.output
+    assert "final regret: mean" in result.output
+    assert "95% bootstrap interval over 20 seeds [" in result.output
+    assert "asymptotic lower bound" in result.output
     assert "Lai-Robbins bound at T=2000: 9.41" in result.output
     assert plot.stat().st_size > 1000
 
