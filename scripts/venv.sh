@@ -23,7 +23,7 @@ describe() {
   esac
 }
 
-# pip, with a line every 10 s while it works silently (a large wheel takes a while to unpack)
+# pip, with a line every 8 s while it works (a large wheel takes a while to unpack silently)
 pip_install() {
   local start=$SECONDS
   PYTHONWARNINGS=ignore .venv/bin/python -m pip install --disable-pip-version-check \
@@ -32,7 +32,7 @@ pip_install() {
   local pid=$!
   while kill -0 "$pid" 2>/dev/null; do
     sleep 1
-    if (( (SECONDS - start) % 10 == 0 )) && kill -0 "$pid" 2>/dev/null; then
+    if (( (SECONDS - start) % 8 == 0 )) && kill -0 "$pid" 2>/dev/null; then
       echo "  ... still installing ($((SECONDS - start)) s)"
     fi
   done
