@@ -29,11 +29,12 @@ pip_install() {
   PYTHONWARNINGS=ignore .venv/bin/python -m pip install --disable-pip-version-check \
     --progress-bar off -c constraints.txt "$@" 2>&1 \
     | grep --line-buffered -v -e '^WARNING: Location' -e 'BuildBackendWarning' &
-  local pid=$!
+  local pid=$! last=$SECONDS
   while kill -0 "$pid" 2>/dev/null; do
     sleep 1
-    if (( (SECONDS - start) % 8 == 0 )) && kill -0 "$pid" 2>/dev/null; then
+    if (( SECONDS - last >= 8 )) && kill -0 "$pid" 2>/dev/null; then
       echo "  ... still installing ($((SECONDS - start)) s)"
+      last=$SECONDS
     fi
   done
   wait "$pid"
