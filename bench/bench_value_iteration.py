@@ -1,6 +1,6 @@
 """Value iteration: rlcore against pymdptoolbox, side by side in one process.
 
-Run: .venv/bin/python bench/bench_value_iteration.py [--quick]
+Run: .venv/bin/python bench/bench_value_iteration.py [--quick] [--no-huge]
 (needs the bench extra: pip install -c constraints.txt -e ".[bench]")
 
 Prints, per case: time per Bellman sweep, the memory-bandwidth bound on one sweep (bytes of T
@@ -8,11 +8,19 @@ read once / the best read bandwidth measured in this run), build time, iteration
 end-to-end time (build, validate, solve) and the ratios. Both solvers stop at the same
 epsilon-optimality guarantee (gamma = 0.99, epsilon = 0.01: the span of V_(k+1) - V_k below
 epsilon (1 - gamma) / gamma), and both policies are checked against a tight solve.
+
+Then the large grids: the 10^6-state grid world end to end (build + solve) with synchronous
+sweeps and with the default (``sweeps="auto"``: Gauss-Seidel there), each as a multiple of
+the one-sweep bound (target: at most 450x for the default), and the 10^7-state grid's build
+and solve time and peak memory, in a child process (``--no-huge`` skips it).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import resource
+import subprocess
 import sys
 import time
 import warnings
@@ -32,6 +40,24 @@ from rlcore.mdp import TabularMDP, policy_evaluation, value_iteration
 from rlcore.mdp.bellman import BellmanOperator
 
 GAMMA, EPSILON = 0.99, 0.01
+#: The 10^6- and 10^7-state grids: 1000 x 1000 and 3163 x 3163 cells.
+MILLION_SIDE, TEN_MILLION_SIDE = 1000, 3163
+#: The 10^6-state grid end to end with the default sweeps, in one-sweep bounds (issue 14).
+LARGE_TARGET = 450.0
+
+
+def significant(value: object) -> object:
+    """Floats to three significant digits (ints and strings as they are)."""
+    if isinstance(value, float):
+        if value != value or value in (float("inf"), float("-inf")):
+            return str(value)
+        return f"{value:#.3g}".rstrip(".") if 1e-3 <= abs(value) < 1e5 else f"{value:.2e}"
+    return value
+
+
+def print_rows(headers: list[str], rows: list) -> None:
+    """A table with column headers, floats to three significant digits."""
+    print_table(headers, [[significant(cell) for cell in row] for row in rows])
 
 
 def read_bandwidth(megabytes: int = 512) -> tuple[float, str]:
@@ -178,7 +204,13 @@ def pymdp_from_sparse(mdp: TabularMDP):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="small cases only (smoke run)")
-    quick = parser.parse_args().quick
+    parser.add_argument("--no-huge", action="store_true", help="skip the 10^7-state grid")
+    parser.add_argument("--huge-child", action="store_true", help=argparse.SUPPRESS)
+    arguments = parser.parse_args()
+    if arguments.huge_child:
+        huge_child()
+        return
+    quick = arguments.quick
     warnings.filterwarnings("ignore")
     bandwidth, source = read_bandwidth(64 if quick else 512)
     print(f"best read bandwidth: {bandwidth / 1e9:.1f} GB/s ({source})\n")
@@ -210,17 +242,8 @@ def main() -> None:
         build = lambda cells=layout: grid_world_mdp(cells, slip=0.1, gamma=GAMMA)  # noqa: E731
         peer = pymdp_from_sparse(build()) if side <= 100 else None
         run_case(f"grid {side}x{side}", build, peer, bandwidth, rows)
-    single_precision = []
-    if not quick:  # the 10^6-state grid end to end with the float32 option
-        build, start = grid_world_mdp, time.perf_counter()
-        mdp = build(open_grid_layout(1000, 1000), slip=0.1, gamma=GAMMA)
-        solution = value_iteration(mdp, tol=EPSILON, dtype=np.float32)
-        seconds = time.perf_counter() - start
-        single_precision.append(
-            f"grid 1000x1000, float32: end to end {seconds:.2f} s, "
-            f"{solution.iterations} iterations, converged {solution.converged}"
-        )
-    print_table(
+    print()
+    print_rows(
         [
             "case",
             "solver",
@@ -237,8 +260,112 @@ def main() -> None:
         ],
         rows,
     )
-    for line in single_precision:
-        print(line)
+    if not quick:
+        large_grids(bandwidth, huge=not arguments.no_huge)
+
+
+def solve_grid(side: int, **options) -> dict:
+    """Build the side x side grid and solve it to EPSILON: times, sweeps, bytes of T."""
+    mdp, build = timed(lambda: grid_world_mdp(open_grid_layout(side, side), slip=0.1, gamma=GAMMA))
+    solution, solve = timed(lambda: value_iteration(mdp, tol=EPSILON, progress=True, **options))
+    return {
+        "states": mdp.num_states,
+        "nbytes": BellmanOperator(mdp, options.get("dtype", np.float64), threads=1).nbytes,
+        "build": build,
+        "solve": solve,
+        "iterations": solution.iterations,
+        "converged": solution.converged,
+    }
+
+
+def huge_child() -> None:
+    """In a child process: the 10^7-state grid, as one JSON line with the peak RSS."""
+    result = solve_grid(TEN_MILLION_SIDE)
+    result["peak_bytes"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux: KiB
+    print(json.dumps(result))
+
+
+def large_grids(bandwidth: float, huge: bool) -> None:
+    """The 10^6-state grid end to end, synchronous vs default; the 10^7-state grid."""
+    print(f"\nlarge grids (slip 0.1, gamma {GAMMA}, tol {EPSILON}; end to end = build + solve)")
+    rows = []
+    for label, options in (
+        ("synchronous", {"sweeps": "synchronous"}),
+        ("default (auto)", {}),
+        ("default, float32", {"dtype": np.float32}),
+    ):
+        start = time.perf_counter()
+        result = solve_grid(MILLION_SIDE, **options)
+        seconds = time.perf_counter() - start
+        print(f"  grid {MILLION_SIDE}x{MILLION_SIDE} {label}: {seconds:.1f} s", flush=True)
+        rows.append(_large_row(f"grid {MILLION_SIDE}x{MILLION_SIDE}", label, result, bandwidth))
+    if huge:
+        print(f"  grid {TEN_MILLION_SIDE}x{TEN_MILLION_SIDE}: in a child process ...", flush=True)
+        start = time.perf_counter()
+        child = subprocess.run(
+            [sys.executable, __file__, "--huge-child"], capture_output=True, text=True, check=False
+        )
+        print(f"  grid {TEN_MILLION_SIDE}x{TEN_MILLION_SIDE}: {time.perf_counter() - start:.1f} s")
+        if child.returncode == 0:
+            result = json.loads(child.stdout.strip().splitlines()[-1])
+            rows.append(
+                _large_row(
+                    f"grid {TEN_MILLION_SIDE}x{TEN_MILLION_SIDE}",
+                    "default (auto)",
+                    result,
+                    bandwidth,
+                )
+            )
+        else:
+            tail = (child.stderr.strip().splitlines() or ["no output"])[-1]
+            rows.append(
+                [f"grid {TEN_MILLION_SIDE}x{TEN_MILLION_SIDE}", f"error: {tail}", *[""] * 10]
+            )
+    print()
+    print_rows(
+        [
+            "case",
+            "sweeps",
+            "states",
+            "build s",
+            "solve s",
+            "end-to-end s",
+            "bound ms",
+            "e2e/bound",
+            "target",
+            "iterations",
+            "converged",
+            "peak GB",
+        ],
+        rows,
+    )
+    if not huge:
+        print(f"grid {TEN_MILLION_SIDE}x{TEN_MILLION_SIDE} (10^7 states) skipped (--no-huge)")
+
+
+def _large_row(case: str, label: str, result: dict, bandwidth: float) -> list:
+    bound = result["nbytes"] / bandwidth
+    total = result["build"] + result["solve"]
+    target = (
+        f"<= {LARGE_TARGET:.0f}"
+        if case.endswith(f"{MILLION_SIDE}x{MILLION_SIDE}") and label == "default (auto)"
+        else ""
+    )
+    peak = result.get("peak_bytes")
+    return [
+        case,
+        label,
+        result["states"],
+        result["build"],
+        result["solve"],
+        total,
+        bound * 1e3,
+        total / bound,
+        target,
+        result["iterations"],
+        result["converged"],
+        "" if peak is None else peak / 1e9,
+    ]
 
 
 if __name__ == "__main__":

@@ -22,6 +22,18 @@ count of finished episodes to a multiple of ``callback.every_episodes`` (either 
 may be absent; with neither, ``every`` is 1). Whole-episode learners call it at the end of
 the episode in which such a point was reached. Returning False stops ``learn`` there.
 
+**The greedy policy's changes.** A callback whose ``greedy_changes`` attribute is True
+(absent: False) asks the learner to log every change of its greedy policy (the first arg
+max of a row of Q, ties toward the lowest action) in ``learner.greedy_log``, a
+:class:`GreedyLog` of (step, state, new action) events: the callback ``take()``s them and
+can judge the policy exactly at the step each change happened, not only at its own points.
+The learner reads the attribute before its first call and again after every call, and
+stops logging (``greedy_log = None``) once it is False; with no callback, or one that does
+not ask, ``greedy_log`` is None. Learners that keep a Q-table and log (the tabular
+learners, on both of their paths, and the seeds of a batched run that asks for it) say so
+in their docs; for any other learner ``greedy_log`` is absent or None, and a callback can
+only judge it at its points.
+
 **The environment's seed.** Every learner seeds its env once, at its first reset, with
 :func:`rlcore.seeding.env_seed` of its own seed; every later reset continues the env's own
 generator, so a run is a function of the learner's seed alone.
@@ -57,16 +69,20 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+import numpy as np
+
 from rlcore.validation import check_integer
 
 __all__ = [
     "Budget",
     "CallbackPoints",
     "EpisodeRecord",
+    "GreedyLog",
     "RecordsEpisodes",
     "StopReason",
     "StoppingRules",
     "check_budget",
+    "wants_greedy_changes",
 ]
 
 
@@ -128,14 +144,101 @@ def check_budget(total_steps: Any, episodes: Any) -> tuple[int | None, int | Non
     return budget.total_steps, budget.episodes
 
 
+class GreedyLog:
+    """The greedy policy's changes since they were last taken (see the module docstring).
+
+    Each event is (step, state, action): after the step that brought the learner's count to
+    ``step``, the first arg max of row ``state`` of Q became ``action``. ``greedy`` is the
+    greedy policy (S,) after every event recorded so far (the learner keeps it up to date,
+    in place), ``initial`` the policy when the log began, before its first event.
+
+    >>> log = GreedyLog(np.zeros(3, dtype=np.int64))
+    >>> log.record(5, 2, 1)
+    >>> log.greedy.tolist(), len(log)
+    ([0, 0, 1], 1)
+    >>> [part.tolist() for part in log.take()], len(log)
+    ([[5], [2], [1]], 0)
+    """
+
+    def __init__(self, greedy: np.ndarray) -> None:
+        self.greedy: np.ndarray = greedy
+        """The greedy policy (S,) after the events recorded so far (int64)."""
+        self.initial: np.ndarray = greedy.copy()
+        """The greedy policy when the log began."""
+        self._steps: list[int] = []
+        self._states: list[int] = []
+        self._actions: list[int] = []
+        self._parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._count = 0
+
+    def __len__(self) -> int:
+        return self._count
+
+    def record(self, step: int, state: int, action: int) -> None:
+        """Log one change: at ``step``, row ``state``'s greedy action became ``action``."""
+        self._steps.append(step)
+        self._states.append(state)
+        self._actions.append(action)
+        self.greedy[state] = action
+        self._count += 1
+
+    def extend(self, steps: np.ndarray, states: np.ndarray, actions: np.ndarray) -> None:
+        """Log changes already applied to :attr:`greedy` (copies of the arrays, in order)."""
+        if steps.size:
+            self._flush()
+            self._parts.append((steps.astype(np.int64), states.astype(np.int64),
+                                actions.astype(np.int64)))  # fmt: skip
+            self._count += int(steps.size)
+
+    def take(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(steps, states, actions) of the changes since the last ``take``, as int64 arrays."""
+        self._flush()
+        parts, self._parts, self._count = self._parts, [], 0
+        if not parts:
+            empty = np.zeros(0, dtype=np.int64)
+            return empty, empty.copy(), empty.copy()
+        if len(parts) == 1:
+            return parts[0]
+        steps, states, actions = (np.concatenate(column) for column in zip(*parts, strict=True))
+        return steps, states, actions
+
+    @staticmethod
+    def policies_after(base: np.ndarray, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """The greedy policies (K, S) after each of K changes, in order, starting from ``base``.
+
+        >>> GreedyLog.policies_after(np.zeros(3, dtype=np.int64), np.array([2, 0, 2]),
+        ...                          np.array([1, 1, 0])).tolist()
+        [[0, 0, 1], [1, 0, 1], [1, 0, 0]]
+        """
+        count = states.size
+        changed = np.full((count, base.size), -1, dtype=np.int64)
+        changed[np.arange(count), states] = np.arange(count)
+        latest = np.maximum.accumulate(changed, axis=0)  # each state's last change so far
+        chosen = np.asarray(actions, dtype=np.int64)[np.maximum(latest, 0)]
+        return np.where(latest >= 0, chosen, base[None, :]).astype(np.int64)
+
+    def _flush(self) -> None:
+        if self._steps:
+            self._parts.append(tuple(  # type: ignore[arg-type]
+                np.array(column, dtype=np.int64)
+                for column in (self._steps, self._states, self._actions)
+            ))
+            self._steps, self._states, self._actions = [], [], []
+
+
 class CallbackPoints:
     """When a learner calls ``callback`` (see the module docstring): the one rule for all.
+
+    ``greedy_changes`` is whether the callback asks for the greedy policy's changes (read
+    again with :func:`wants_greedy_changes` after every call).
 
     >>> class Every:
     ...     every = 100
     >>> points = CallbackPoints(Every())
     >>> points.at_step(200), points.at_step(250), points.crossed(150, 210)
     (True, False, True)
+    >>> points.greedy_changes
+    False
     """
 
     def __init__(self, callback: Any) -> None:
@@ -149,6 +252,7 @@ class CallbackPoints:
             if every_episodes is None
             else check_integer(every_episodes, "callback.every_episodes", 1)
         )
+        self.greedy_changes = wants_greedy_changes(callback)
 
     def at_step(self, step: int) -> bool:
         """Whether the callback is due after the step that brought the count to ``step``."""
@@ -161,6 +265,11 @@ class CallbackPoints:
     def crossed(self, old_step: int, new_step: int) -> bool:
         """Whether a step point lies in (old_step, new_step] (for whole-episode learners)."""
         return self.every is not None and new_step // self.every > old_step // self.every
+
+
+def wants_greedy_changes(callback: Any) -> bool:
+    """Whether ``callback`` asks for the greedy policy's changes (its ``greedy_changes``)."""
+    return callback is not None and bool(getattr(callback, "greedy_changes", False))
 
 
 @dataclass(frozen=True)

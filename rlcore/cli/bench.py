@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import ast
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
 
 import click
 
-__all__ = ["bench", "benchmark_folder"]
+__all__ = ["bench", "benchmark_folder", "missing_modules"]
+
+#: What installs the peer libraries the benchmarks import.
+BENCH_EXTRA = "pip install -c constraints.txt -e '.[bench]'"
 
 
 def benchmark_folder() -> Path:
@@ -21,6 +26,32 @@ def _available(folder: Path) -> dict[str, Path]:
         path.stem.removeprefix("bench_").replace("_", "-"): path
         for path in sorted(folder.glob("bench_*.py"))
     }
+
+
+def missing_modules(script: Path) -> list[str]:
+    """The modules ``script`` imports at its top level that are not installed.
+
+    Read from the script's source (nothing in it runs); modules of the script's own folder
+    (``common``) count as present, and imports inside ``try`` blocks as optional.
+    """
+    tree = ast.parse(script.read_text(encoding="utf-8"), filename=str(script))
+    names = []
+    for node in tree.body:
+        if isinstance(node, ast.Import):
+            names += [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            names.append(node.module)
+    missing = []
+    for top in dict.fromkeys(name.partition(".")[0] for name in names):
+        if (script.parent / f"{top}.py").is_file():
+            continue
+        try:
+            found = importlib.util.find_spec(top) is not None
+        except (ImportError, ValueError):
+            found = False
+        if not found:
+            missing.append(top)
+    return missing
 
 
 @click.command(context_settings={"ignore_unknown_options": True})
@@ -44,6 +75,11 @@ def bench(name: str | None, arguments: tuple[str, ...]) -> None:
     if name not in available:
         raise click.BadParameter(
             f"unknown benchmark {name!r}; known: {', '.join(available)}", param_hint="NAME"
+        )
+    missing = missing_modules(available[name])
+    if missing:
+        raise click.ClickException(
+            f"benchmark {name} needs {', '.join(missing)} (not installed): {BENCH_EXTRA}"
         )
     completed = subprocess.run([sys.executable, str(available[name]), *arguments], check=False)
     sys.exit(completed.returncode)

@@ -190,6 +190,13 @@ def _print_table(result: ExperimentResult) -> None:
     "OMP_NUM_THREADS or RLCORE_TORCH_THREADS is set).",
 )
 @click.option(
+    "--batch/--no-batch",
+    default=True,
+    show_default=True,
+    help="Run the seeds of a tabular learner's cell in batches (the same results per seed, "
+    "faster); --no-batch runs every seed alone.",
+)
+@click.option(
     "--list-learners",
     "list_learners",
     is_flag=False,
@@ -210,6 +217,7 @@ def experiment(
     dry_run: bool,
     allow_large: bool,
     threads: int | None,
+    batch: bool,
     list_learners: str | None,
 ) -> None:
     """Run the grid in FILE (TOML), or the built-in suite when FILE is omitted."""
@@ -246,6 +254,7 @@ def experiment(
             source_text=text,
             check=False,  # checked above, with the folder and the size the user confirmed
             threads=threads,
+            batch=batch,
         )
     except ValueError as error:  # ExperimentError, a store that is locked or not rlcore's
         raise click.ClickException(" ".join(str(error).split())) from None

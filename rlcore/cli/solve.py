@@ -52,7 +52,9 @@ def solve(
     start = time.perf_counter()
     try:
         solution = (
-            value_iteration(mdp, tol=tol) if method == "value-iteration" else policy_iteration(mdp)
+            value_iteration(mdp, tol=tol, progress=True)  # a bar once it has run a second
+            if method == "value-iteration"
+            else policy_iteration(mdp)
         )
     except ValueError as error:
         raise click.UsageError(str(error)) from None

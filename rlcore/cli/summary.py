@@ -6,8 +6,9 @@ apply to the row's kind:
 - exact solutions: the discount, V*(s0) and the solver's iterations;
 - learners of an MDP: the final greedy return (Monte Carlo, undiscounted), and where the
   model is known the greedy policy's exact V^pi(s0) beside V*(s0) (discounted at the
-  learner's gamma), and the first measured step at which the policy was epsilon-optimal
-  (``k/N``: how many seeds got there), with the successes before it when the grid counts
+  learner's gamma), and the first step at which the policy was epsilon-optimal (exact to
+  the step for the tabular learners, else the first measured step; ``k/N``: how many
+  seeds got there), with the successes before it when the grid counts
   them (``success_return``);
 - bandit agents: the final regret beside the Lai-Robbins bound and their ratio.
 
@@ -23,12 +24,14 @@ import math
 import textwrap
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 from rlcore.cli.intervals import bootstrap_estimate, estimate_text, interval_name
 from rlcore.cli.intervals import number_text as number
 from rlcore.evaluation.diagnostics import GAP, POLICY_VALUE
+from rlcore.experiments.findings import first_epsilon_optimal
 from rlcore.experiments.registry import LEARNERS
 from rlcore.experiments.runs import EPISODE_RETURN, GREEDY_RETURN
 from rlcore.experiments.store import ResultsStore
@@ -42,9 +45,9 @@ _LEGENDS = {
     "mdp": (
         "return: the greedy policy's undiscounted Monte Carlo return at the last measurement; "
         "V^pi(s0), V*(s0): exact values of the greedy and the optimal policy, discounted "
-        "at gamma; steps to e-opt: the first measured step with V*(s0) - V^pi(s0) <= e "
-        "(k/N: seeds that reached it); successes: episodes that reached the grid's "
-        "success_return before that step"
+        "at gamma; steps to e-opt: the first step with V*(s0) - V^pi(s0) <= e (exact for "
+        "tabular learners, else the first measured one; k/N: seeds that reached it); "
+        "successes: episodes that reached the grid's success_return before that step"
     ),
     "bandit": (
         "Lai-Robbins: the asymptotic lower bound on regret at the horizon; finite-horizon "
@@ -89,18 +92,18 @@ def _estimate(values: Sequence[float]) -> str:
     return estimate_text(bootstrap_estimate(values))
 
 
-def _first_below(rows: Sequence[tuple[int | None, int | None, float]], epsilon: float) -> float:
-    return next((float(step or 0) for step, _, value in rows if value <= epsilon), math.nan)
-
-
 def _reached(store: ResultsStore, cell: _Cell, headers: list[str]) -> list[float]:
     """Each run's first epsilon-optimal step (NaN: never); adds its column's header."""
     measure = cell.runs[0]["config"]["measure"]
     headers.append(f"steps to {measure['epsilon']:g}-opt")
-    return [
-        _first_below(store.metric_rows(run["id"], GAP), measure["epsilon"])
+    hits = [
+        first_epsilon_optimal(
+            run, store.metric_rows(run["id"], GAP), partial(store.metric_rows, run["id"],
+                                                             EPISODE_RETURN)
+        )
         for run in cell.finished
-    ]
+    ]  # fmt: skip
+    return [math.nan if hit is None else float(hit[0]) for hit in hits]
 
 
 def _successes(store: ResultsStore, cell: _Cell, reached: list[float]) -> str:

@@ -13,9 +13,20 @@ Carlo) and records, under fixed names:
   learning, summed over finished episodes);
 - ``time/steps``: the learner's step count.
 
-It also keeps :attr:`ExactDiagnostics.first_epsilon_optimal_step`, the first recorded step
-at which the gap was at most ``epsilon`` (how long the learner took to become
-epsilon-optimal, on a grid of ``every`` steps).
+It also keeps :attr:`ExactDiagnostics.first_epsilon_optimal_step`, the first step at which
+the gap was at most ``epsilon``: how long the learner took to become epsilon-optimal.
+
+- **Exact to the step** for learners that log their greedy policy's changes
+  (``learner.greedy_log``, the learn contract of :mod:`rlcore.budget`): the tabular learners
+  (Q-learning, SARSA, expected SARSA, on the kernel and the reference path alike) and the
+  seeds of :class:`rlcore.tabular.batched.BatchedRun` with ``greedy_changes=True``. Until it has
+  found the step, the callback asks for the changes (``greedy_changes`` is True) and, at
+  each call, evaluates the policy after every change since its previous call, in order:
+  the greedy policy changes only when a row's first arg max does, so the first change
+  whose policy has a gap of at most ``epsilon`` is the first such step.
+- **On the grid of** ``every`` **steps** (the first record with a gap of at most
+  ``epsilon``) for every other learner: model-based agents, Dyna-Q, prioritized sweeping,
+  DQN, fitted Q, policy search.
 
 It needs only ``num_timesteps`` and either ``q_values`` (an (S, A) array) or ``policy()``
 from the learner, and reads ``episode_returns`` when present, so model-based and other
@@ -34,8 +45,8 @@ learner's own ``gamma`` attribute (the problem it is solving), else at the MDP's
 [0, 50, 100, 150, 200]
 >>> [round(gap, 1) for gap in diagnostics.history[GAP]]
 [728.0, 0.0, 0.0, 0.0, 0.0]
->>> diagnostics.first_epsilon_optimal_step
-50
+>>> diagnostics.first_epsilon_optimal_step  # exact: between the records at 0 and 50
+26
 """
 
 from __future__ import annotations
@@ -45,6 +56,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from rlcore.budget import GreedyLog
 from rlcore.envs import TabularEnv, mdp_from_gymnasium
 from rlcore.evaluation.metrics import ExactReference
 from rlcore.mdp import TabularMDP, greedy_policy
@@ -71,6 +83,10 @@ EPISODE_RETURN = "rollout/episode_return"
 CUMULATIVE_RETURN = "rollout/cumulative_return"
 #: Every metric name, in the order records list them.
 METRICS = (STEPS, VALUE_ERROR, POLICY_VALUE, GAP, EPISODES, EPISODE_RETURN, CUMULATIVE_RETURN)
+#: Policies evaluated per batch while looking for the first epsilon-optimal change.
+CHANGES_PER_BATCH = 256
+#: Policy values kept for reuse (shared by the diagnostics made by ``fresh``), at most.
+CACHED_VALUES = 1 << 17
 
 
 def model_of(source: TabularMDP | gym.Env[Any, Any], *, gamma: float = 0.99) -> TabularMDP:
@@ -100,8 +116,25 @@ def _greedy_policy(learner: Any) -> np.ndarray:
     )
 
 
+def _evaluate(reference: ExactReference, policies: np.ndarray) -> np.ndarray:
+    """``reference.policy_values``; -inf for a policy whose value diverges (gamma = 1)."""
+    try:
+        return reference.policy_values(policies)
+    except ValueError:  # gamma = 1 and some policy never terminates: one at a time
+        values = np.empty(policies.shape[0])
+        for index, policy in enumerate(policies):
+            try:
+                values[index] = reference.policy_value(policy)
+            except ValueError:
+                values[index] = float("-inf")
+        return values
+
+
 class ExactDiagnostics:
     """Record exact metrics every ``every`` steps (see the module docstring).
+
+    ``greedy_changes`` (read by ``learn``) is True until :attr:`first_epsilon_optimal_step`
+    is found; :meth:`fresh` makes another, empty one that shares the solved references.
 
     Args:
         model: the true MDP, or an env whose model is known (rlcore envs, toy text).
@@ -129,8 +162,23 @@ class ExactDiagnostics:
         self.gamma = gamma
         self.history: dict[str, list[Any]] = {name: [] for name in METRICS}
         self.first_epsilon_optimal_step: int | None = None
+        self.greedy_changes = True
         self._references: dict[float, ExactReference] = {}
+        self._values: dict[tuple[float, bytes], float] = {}  # (gamma, policy) -> V^pi(s0)
         self._episodes_seen = 0
+        self._log: GreedyLog | None = None  # the learner's greedy_log at the last call
+        self._policy: np.ndarray | None = None  # its greedy policy then
+
+    def fresh(self) -> ExactDiagnostics:
+        """An empty one with the same model, ``every``, ``epsilon`` and ``gamma``.
+
+        It shares this one's solved references (and policy values), so making one per seed
+        solves the MDP once.
+        """
+        other = ExactDiagnostics(self.mdp, every=self.every, epsilon=self.epsilon,
+                                 gamma=self.gamma)  # fmt: skip
+        other._references, other._values = self._references, self._values
+        return other
 
     def reference(self, learner: Any = None) -> ExactReference:
         """The solved MDP the learner is compared with (at the discount described above)."""
@@ -143,13 +191,12 @@ class ExactDiagnostics:
     def __call__(self, learner: Any) -> bool:
         """Record the learner's current metrics (once per step count); never stops learning."""
         step = int(getattr(learner, "num_timesteps", 0))
+        reference, policy = self.reference(learner), _greedy_policy(learner)
+        exact = self._changes(learner, reference)
+        self._policy = np.array(policy, dtype=np.int64)
         if self.history[STEPS] and self.history[STEPS][-1] == step:
             return True
-        reference, policy = self.reference(learner), _greedy_policy(learner)
-        try:
-            policy_value = reference.policy_value(policy)
-        except ValueError:  # gamma = 1 and the greedy policy never terminates
-            policy_value = float("-inf")
+        policy_value = float(self._policy_values(reference, policy[None])[0])
         table = getattr(learner, "q_values", None)
         error = reference.value_error(table) if isinstance(table, np.ndarray) else float("nan")
         gap = reference.optimal_start_value - policy_value
@@ -160,9 +207,50 @@ class ExactDiagnostics:
                float(np.mean(recent)) if recent else float("nan"), float(np.sum(returns)))
         for name, value in zip(METRICS, row, strict=True):
             self.history[name].append(value)
-        if self.first_epsilon_optimal_step is None and gap <= self.epsilon:
+        if self.first_epsilon_optimal_step is None and exact is not None:
+            self.first_epsilon_optimal_step = exact
+        elif self.first_epsilon_optimal_step is None and gap <= self.epsilon:
             self.first_epsilon_optimal_step = step
+        self.greedy_changes = self.first_epsilon_optimal_step is None
         return True
+
+    def _changes(self, learner: Any, reference: ExactReference) -> int | None:
+        """Take the learner's greedy changes; the step of the first epsilon-optimal one."""
+        log = getattr(learner, "greedy_log", None)
+        if not isinstance(log, GreedyLog):
+            self._log = None
+            return None
+        steps, states, actions = log.take()
+        base = self._policy if log is self._log and self._policy is not None else log.initial
+        self._log = log
+        if self.first_epsilon_optimal_step is not None or not steps.size:
+            return None
+        optimal = reference.optimal_start_value
+        for start in range(0, steps.size, CHANGES_PER_BATCH):
+            end = min(start + CHANGES_PER_BATCH, steps.size)
+            policies = GreedyLog.policies_after(base, states[start:end], actions[start:end])
+            gaps = optimal - self._policy_values(reference, policies)
+            hits = np.flatnonzero(gaps <= self.epsilon)
+            if hits.size:
+                return int(steps[start + hits[0]])
+            base = policies[-1]
+        return None
+
+    def _policy_values(self, reference: ExactReference, policies: np.ndarray) -> np.ndarray:
+        """V^pi(s0) of each policy (K, S), known values reused; -inf where pi diverges."""
+        policies = np.asarray(policies, dtype=np.int64)
+        gamma, values = reference.mdp.gamma, np.empty(policies.shape[0])
+        keys = [(gamma, policy.tobytes()) for policy in policies]
+        missing = [index for index, key in enumerate(keys) if key not in self._values]
+        if missing:
+            if len(self._values) + len(missing) > CACHED_VALUES:
+                self._values.clear()
+            found = _evaluate(reference, policies[missing])
+            for index, value in zip(missing, found.tolist(), strict=True):
+                self._values[keys[index]] = value
+        for index, key in enumerate(keys):
+            values[index] = self._values.get(key, float("-inf"))
+        return values
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The history as arrays, one per metric name, all of shape (records,)."""

@@ -37,6 +37,16 @@ def export_csv(store: ResultsStore, folder: str | Path) -> list[Path]:
                 "SELECT run, step, episode, name, value FROM metrics ORDER BY rowid"
             )
         )
+        for run, name in store.connection.execute(
+            "SELECT DISTINCT run, name FROM series ORDER BY run, name"
+        ).fetchall():
+            for steps, episodes, values in store.series(run, name):
+                writer.writerows(
+                    (run, step, episode, name, value)
+                    for step, episode, value in zip(
+                        steps.tolist(), episodes.tolist(), values.tolist(), strict=True
+                    )
+                )
     written = [folder / "runs.csv", folder / "metrics.csv"]
     for run in runs:
         written.append(_export_monitor(store, folder / "monitor", run))

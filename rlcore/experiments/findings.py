@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import math
 from collections import defaultdict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -51,6 +51,7 @@ __all__ = [
     "env_info",
     "every_text",
     "exact_summary",
+    "first_epsilon_optimal",
     "gamma_of",
     "learner_summary",
     "load_groups",
@@ -260,18 +261,43 @@ def env_info(env: dict[str, Any]) -> EnvInfo:
 
 
 # -- the tables -----------------------------------------------------------------------------
-def _ever_below(metrics: Metrics, run: dict[str, Any], epsilon: float) -> tuple[int, int] | None:
-    """(step, episode) of the first measurement with a gap of at most ``epsilon``, or None."""
-    for step, episode, value in metrics.rows(run, GAP):
+def first_epsilon_optimal(
+    run: dict[str, Any],
+    gaps: Sequence[tuple[int | None, int | None, float]],
+    episodes: Callable[[], Sequence[tuple[int | None, int | None, float]]],
+) -> tuple[int, int] | None:
+    """(step, episodes finished by then) of ``run``'s first epsilon-optimal policy, or None.
+
+    The run's own ``first_epsilon_optimal_step`` (its result), exact to the step where the
+    learner logs its greedy policy's changes (:class:`~rlcore.evaluation.ExactDiagnostics`);
+    for a run that has none, the first of its ``gaps`` rows at most its measure's epsilon.
+    ``episodes()`` gives the run's episode rows, read only when needed.
+    """
+    result = run.get("result") or {}
+    if "first_epsilon_optimal_step" in result:
+        step = result["first_epsilon_optimal_step"]
+        if step is None:
+            return None
+        finished = sum(1 for end, _, _ in episodes() if (end or 0) <= step)
+        return int(step), finished
+    epsilon = run["config"]["measure"]["epsilon"]
+    for step, episode, value in gaps:
         if value <= epsilon:
             return step or 0, episode or 0
     return None
 
 
+def _ever_below(metrics: Metrics, run: dict[str, Any]) -> tuple[int, int] | None:
+    """:func:`first_epsilon_optimal` of ``run``, from the metrics read once."""
+    return first_epsilon_optimal(
+        run, metrics.rows(run, GAP), lambda: metrics.rows(run, EPISODE_RETURN)
+    )
+
+
 def _reached(metrics: Metrics, group: Group) -> list[float]:
     """Each seed's first epsilon-optimal step (episode for episode budgets), NaN if never."""
     index = 1 if group.unit == "episodes" else 0
-    hits = [_ever_below(metrics, run, group.measure["epsilon"]) for run in group.runs]
+    hits = [_ever_below(metrics, run) for run in group.runs]
     return [math.nan if hit is None else float(hit[index]) for hit in hits]
 
 
@@ -335,7 +361,7 @@ def gamma_of(group: Group) -> float:
 def _successes(metrics: Metrics, run: dict[str, Any], threshold: float) -> int | None:
     """Episodes whose return reached ``threshold`` before the first epsilon-optimal point."""
     episodes = metrics.rows(run, EPISODE_RETURN)
-    hit = _ever_below(metrics, run, run["config"]["measure"]["epsilon"])
+    hit = _ever_below(metrics, run)
     if hit is None:
         return None
     return sum(1 for step, _, value in episodes if value >= threshold and (step or 0) <= hit[0])

@@ -70,6 +70,9 @@ class LearnerSpec:
     """One line for ``--list-learners`` and the command line's help."""
     extra: str | None = None
     """The optional dependencies it needs, as rlcore's extra (``"deep"``: torch), or None."""
+    batched: bool = False
+    """Whether the runner may run a cell's seeds as one batch
+    (:class:`rlcore.tabular.batched.BatchedRun`, per-seed results identical to runs alone)."""
 
     @property
     def config_type(self) -> type[Any]:
@@ -95,8 +98,10 @@ class LearnerSpec:
         return self.learner_class(env, config=config, seed=seed)
 
 
-def _mdp(learner: str, config: str, summary: str, extra: str | None = None) -> LearnerSpec:
-    return LearnerSpec("mdp", learner, config, summary, extra)
+def _mdp(
+    learner: str, config: str, summary: str, extra: str | None = None, *, batched: bool = False
+) -> LearnerSpec:
+    return LearnerSpec("mdp", learner, config, summary, extra, batched)
 
 
 def _bandit(agent: str, summary: str) -> LearnerSpec:
@@ -116,9 +121,13 @@ LEARNERS: dict[str, LearnerSpec] = {
     "policy-iteration": LearnerSpec(
         "solver", "rlcore.mdp:policy_iteration", _SOLVER, "exact: policy iteration on env.mdp"
     ),
-    "q-learning": _mdp("rlcore.tabular:QLearning", _TABULAR, "Tabular Q-learning."),
-    "sarsa": _mdp("rlcore.tabular:Sarsa", _TABULAR, "Tabular SARSA (on-policy)."),
-    "expected-sarsa": _mdp("rlcore.tabular:ExpectedSarsa", _TABULAR, "Tabular expected SARSA."),
+    "q-learning": _mdp(
+        "rlcore.tabular:QLearning", _TABULAR, "Tabular Q-learning.", batched=True
+    ),
+    "sarsa": _mdp("rlcore.tabular:Sarsa", _TABULAR, "Tabular SARSA (on-policy).", batched=True),
+    "expected-sarsa": _mdp(
+        "rlcore.tabular:ExpectedSarsa", _TABULAR, "Tabular expected SARSA.", batched=True
+    ),
     "model-based": _mdp(
         "rlcore.model_based:ModelBasedAgent",
         "rlcore.model_based.config:ModelBasedConfig",

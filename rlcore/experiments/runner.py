@@ -23,6 +23,14 @@ naming the first run that differs and what changed). Finished runs are skipped; 
 other run (failed, pending, or left ``running`` by a killed runner or worker) is redone
 from scratch in a new attempt, whose number fences out any older attempt still at work.
 Ctrl-C stops the runner and keeps every finished run.
+
+Seeds in batches: the runs of one cell (one learner configuration on one env, differing
+only in their seed) whose learner can (:func:`~rlcore.experiments.runs.batchable`: the
+tabular learners, a step budget, epsilon-greedy or greedy exploration) run as batches of up
+to :data:`BATCH_SEEDS` seeds, each batch one job of a worker
+(:func:`~rlcore.experiments.runs.execute_batch`), with every run's rows and result equal to
+those of the run alone (wall times aside). A batch finishes its runs together; an
+interrupted batch is redone whole on resume. ``batch=False`` runs every seed alone.
 """
 
 from __future__ import annotations
@@ -46,10 +54,11 @@ from filelock import FileLock, Timeout
 from tqdm import tqdm
 
 from rlcore.experiments.preflight import MAX_RUNS, check_experiment
-from rlcore.experiments.runs import execute_run
+from rlcore.experiments.runs import batchable, execute_batch, execute_run
 from rlcore.experiments.spec import (
     BACKENDS,
     Experiment,
+    RunSpec,
     expand_runs,
     identity_changes,
     identity_json,
@@ -72,6 +81,8 @@ HOLDER_NAME = STORE_NAME + ".holder"
 """Who holds the lock: pid, host and since when, as JSON; removed when the runner ends."""
 PARENT_POLL_SECONDS = 0.25
 """How often a process-backend worker checks that its runner is still alive."""
+BATCH_SEEDS = 256
+"""The most seeds of one cell in one batch (:func:`rlcore.experiments.runs.execute_batch`)."""
 
 
 class Task(NamedTuple):
@@ -85,6 +96,33 @@ class Task(NamedTuple):
     """The run's JSON (:meth:`~rlcore.experiments.spec.RunSpec.to_json`)."""
     attempt: int
     """The attempt this task is (:meth:`~rlcore.experiments.store.ResultsStore.reset_run`)."""
+
+
+Job = tuple[Task, ...]
+"""What one worker call does: one run, or the runs of one cell as a batch (same store)."""
+
+
+def _jobs(tasks: Sequence[Task], workers: int) -> list[Job]:
+    """The tasks as jobs: the runs of a cell whose seeds can batch, in batches; others alone.
+
+    A cell's runs are split into as many batches as there are workers (so that a cell keeps
+    every worker busy), of at most :data:`BATCH_SEEDS` seeds each, in seed order.
+    """
+    cells: dict[str, list[Task]] = {}
+    jobs: list[Job] = []
+    for task in tasks:
+        spec = RunSpec.from_json(task.spec)
+        if batchable(spec):
+            cell = json.loads(task.spec)
+            for name in ("key", "seed", "seed_index"):
+                cell.pop(name)
+            cells.setdefault(json.dumps(cell, sort_keys=True), []).append(task)
+        else:
+            jobs.append((task,))
+    for cell_tasks in cells.values():
+        size = min(BATCH_SEEDS, -(-len(cell_tasks) // max(workers, 1)))
+        jobs.extend(tuple(cell_tasks[i : i + size]) for i in range(0, len(cell_tasks), size))
+    return jobs
 
 
 @dataclass(frozen=True)
@@ -226,6 +264,7 @@ def run_experiment(
     check: bool = True,
     max_runs: int | None = MAX_RUNS,
     threads: int | None = None,
+    batch: bool = True,
 ) -> ExperimentResult:
     """Run (or resume) ``experiment`` with its store in ``folder``; return what happened.
 
@@ -236,7 +275,8 @@ def run_experiment(
     other runs of this one, and StoreError when its store is damaged or not an rlcore store.
     ``threads``: torch's threads in each worker process (default: the rules of
     :mod:`rlcore.experiments.threads`, one unless the environment says otherwise); the serial
-    backend leaves this process's torch as it is.
+    backend leaves this process's torch as it is. ``batch``: run the seeds of a cell in
+    batches where the learner can (module docstring); False runs every seed alone.
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}; got {backend!r}")
@@ -251,7 +291,8 @@ def run_experiment(
         bar = tqdm(total=len(tasks) + skipped, initial=skipped, unit="run",
                    disable=not progress, desc=experiment.name)
         try:
-            for status in _dispatch(backend, tasks, workers, address, progress, threads):
+            jobs = _dispatch(backend, tasks, workers, address, progress, threads, batch)
+            for status in jobs:
                 counts[status] = counts.get(status, 0) + 1
                 bar.update(1)
         except (KeyboardInterrupt, BrokenProcessPool) as error:
@@ -282,22 +323,28 @@ def _dispatch(
     address: str | None,
     progress: bool = False,
     threads: int | None = None,
+    batch: bool = True,
 ) -> Iterator[str]:
     if not tasks:
         return iter(())
-    if backend == "serial":  # one run at a time: a bar within each run too
-        return (
-            execute_run(t.store, t.run, t.spec, progress=progress, attempt=t.attempt)
-            for t in tasks
-        )
+    count = 1 if backend == "serial" else workers or os.cpu_count() or 1
+    jobs = _jobs(tasks, count) if batch else [(task,) for task in tasks]
+    if backend == "serial":  # one job at a time: a bar within each lone run too
+        return (status for job in jobs for status in _execute_job(job, progress))
     if backend == "process":
-        return _run_processes(tasks, workers or os.cpu_count() or 1, threads)
-    return _run_ray(tasks, address, workers, threads)
+        return _run_processes(jobs, count, threads)
+    return _run_ray(jobs, address, workers, threads)
 
 
-def _execute_task(task: Task) -> str:
-    """:func:`~rlcore.experiments.runs.execute_run` of one task (what pools and Ray call)."""
-    return execute_run(task.store, task.run, task.spec, attempt=task.attempt)
+def _execute_job(job: Job, progress: bool = False) -> list[str]:
+    """A job's runs, by ``execute_run`` or ``execute_batch``; each run's status.
+
+    What the pools and Ray call.
+    """
+    if len(job) == 1:
+        task = job[0]
+        return [execute_run(task.store, task.run, task.spec, progress, attempt=task.attempt)]
+    return execute_batch(job[0].store, [(task.run, task.spec, task.attempt) for task in job])
 
 
 def _watch_parent() -> None:
@@ -325,20 +372,18 @@ def _start_worker(threads: int | None) -> None:
 
 
 def _run_processes(
-    tasks: Sequence[Task], workers: int, threads: int | None = None
+    jobs: Sequence[Job], workers: int, threads: int | None = None
 ) -> Iterator[str]:
-    """Spawned workers (safe on every platform); yield each run's status as it ends."""
+    """Spawned workers (safe on every platform); yield each run's status as its job ends."""
     pool = ProcessPoolExecutor(
-        min(workers, len(tasks)),
+        min(workers, len(jobs)),
         mp_context=multiprocessing.get_context("spawn"),
         initializer=_start_worker,
         initargs=(threads,),
     )
-    futures: set[Future[str]] = set()
+    futures: set[Future[list[str]]] = set()
     try:
-        futures = {
-            pool.submit(_execute_task, task) for task in tasks
-        }
+        futures = {pool.submit(_execute_job, job) for job in jobs}
         yield from _as_completed(futures, Future.result)
     finally:
         for future in futures:
@@ -346,15 +391,15 @@ def _run_processes(
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _as_completed(pending: set[Any], result: Callable[[Any], str]) -> Iterator[str]:
+def _as_completed(pending: set[Any], result: Callable[[Any], list[str]]) -> Iterator[str]:
     while pending:
         done, pending = wait(pending, return_when=FIRST_COMPLETED)
         for future in done:
-            yield result(future)
+            yield from result(future)
 
 
 def _run_ray(
-    tasks: Sequence[Task], address: str | None, workers: int | None, threads: int | None = None
+    jobs: Sequence[Job], address: str | None, workers: int | None, threads: int | None = None
 ) -> Iterator[str]:
     """Ray tasks; ``address`` joins a running cluster, else a local one is started.
 
@@ -375,13 +420,13 @@ def _run_ray(
         ray.init(**options)
     count = chosen_threads(threads)
     environment = {"env_vars": {"OMP_NUM_THREADS": str(count)}} if count is not None else {}
-    remote = ray.remote(num_cpus=1, max_retries=0, runtime_env=environment)(_execute_task)
-    pending = [remote.remote(task) for task in tasks]
+    remote = ray.remote(num_cpus=1, max_retries=0, runtime_env=environment)(_execute_job)
+    pending = [remote.remote(job) for job in jobs]
     try:
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             for reference in done:
-                yield str(ray.get(reference))
+                yield from (str(status) for status in ray.get(reference))
     finally:
         for reference in pending:
             ray.cancel(reference, force=True)

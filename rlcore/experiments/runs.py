@@ -37,6 +37,8 @@ __all__ = [
     "EPISODE_TIME",
     "GREEDY_RETURN",
     "REGRET",
+    "batchable",
+    "execute_batch",
     "execute_run",
     "known_model",
     "make_environment",
@@ -152,35 +154,73 @@ def _grid_result(env: Any, mdp: TabularMDP, values: Any, policy: Any) -> dict[st
 
 # -- learners of an MDP ------------------------------------------------------------------
 class _Measurements:
-    """Everything measured between chunks: greedy returns, exact metrics, the episodes."""
+    """Everything measured between chunks: greedy returns, exact metrics, the episodes.
 
-    def __init__(self, spec: RunSpec, env: Any, writer: MetricWriter, eval_seed: int) -> None:
+    ``like``: another run's measurements of the same cell, whose evaluation env, model and
+    solved reference this one shares (the seeds of a batch; evaluations reset the env with
+    their own seed, so sharing it changes nothing).
+    """
+
+    def __init__(
+        self,
+        spec: RunSpec,
+        env: Any,
+        writer: MetricWriter,
+        eval_seed: int,
+        like: _Measurements | None = None,
+    ) -> None:
         self.spec, self.writer, self.eval_seed = spec, writer, eval_seed
-        self.eval_env = make_environment(spec.env) if spec.measure.eval_episodes else None
-        self.model = known_model(env) if spec.measure.exact else None
-        self.diagnostics = (
-            ExactDiagnostics(
-                self.model, every=spec.measure.eval_every, epsilon=spec.measure.epsilon
+        self.eval_env: Any
+        self.model: TabularMDP | None
+        self.diagnostics: ExactDiagnostics | None
+        if like is not None:
+            self.eval_env, self.model = like.eval_env, like.model
+            self.diagnostics = like.diagnostics.fresh() if like.diagnostics is not None else None
+        else:
+            self.eval_env = make_environment(spec.env) if spec.measure.eval_episodes else None
+            self.model = known_model(env) if spec.measure.exact else None
+            self.diagnostics = (
+                ExactDiagnostics(
+                    self.model, every=spec.measure.eval_every, epsilon=spec.measure.epsilon
+                )
+                if self.model is not None
+                else None
             )
-            if self.model is not None
-            else None
-        )
         self.episodes_logged = 0
         self.steps_logged = 0
+        self.episode_parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self.started = time.perf_counter()
 
     def episodes(self, learner: Any) -> int:
-        """Log the episodes finished since the last call; return the steps taken so far."""
+        """Keep the episodes finished since the last call; return the steps taken so far.
+
+        Each episode is logged (by :meth:`write_episodes`) at the step it ended (the sum of
+        the lengths so far) with its return, its length and the wall time it was seen at.
+        """
         returns, lengths = learner.episode_returns, learner.episode_lengths
-        elapsed = time.perf_counter() - self.started
-        for index in range(self.episodes_logged, len(returns)):
-            self.steps_logged += int(lengths[index])
-            step = self.steps_logged
-            self.writer.log(EPISODE_RETURN, returns[index], step=step, episode=index)
-            self.writer.log(EPISODE_LENGTH, lengths[index], step=step, episode=index)
-            self.writer.log(EPISODE_TIME, elapsed, step=step, episode=index)
-        self.episodes_logged = len(returns)
+        start, end = self.episodes_logged, len(returns)
+        if end > start:
+            new_lengths = np.asarray(lengths[start:end], dtype=np.int64)
+            self.episode_parts.append(
+                (np.asarray(returns[start:end], dtype=float), new_lengths,
+                 np.full(end - start, time.perf_counter() - self.started))
+            )  # fmt: skip
+            self.steps_logged += int(new_lengths.sum())
+        self.episodes_logged = end
         return int(getattr(learner, "num_timesteps", self.steps_logged))
+
+    def write_episodes(self) -> None:
+        """Log every episode kept, as three series (:meth:`MetricWriter.log_series`)."""
+        if not self.episode_parts:
+            return
+        returns, lengths, seen = (
+            np.concatenate(part) for part in zip(*self.episode_parts, strict=True)
+        )
+        steps, episodes = np.cumsum(lengths), np.arange(lengths.size)
+        self.writer.log_series(EPISODE_RETURN, steps, episodes, returns)
+        self.writer.log_series(EPISODE_LENGTH, steps, episodes, lengths)
+        self.writer.log_series(EPISODE_TIME, steps, episodes, seen)
+        self.episode_parts = []
 
     def measure(self, learner: Any, step: int) -> None:
         """Greedy Monte Carlo return, and the exact gap and ||Q - Q*|| where known."""
@@ -243,6 +283,15 @@ class _MeasurementPoints:
             self.every_episodes = every
         self.last: tuple[int, int] | None = None
 
+    @property
+    def greedy_changes(self) -> bool:
+        """Whether the learner should log its greedy policy's changes (the learn contract).
+
+        True while the exact diagnostics look for the first epsilon-optimal step.
+        """
+        diagnostics = self.measurements.diagnostics
+        return diagnostics is not None and diagnostics.greedy_changes
+
     def __call__(self, learner: Any) -> None:
         step = self.measurements.episodes(learner)
         self.measurements.measure(learner, step)
@@ -263,7 +312,109 @@ def _learn(spec: RunSpec, writer: MetricWriter, progress: bool = False) -> dict[
     step = measurements.episodes(learner)
     if points.last != (step, len(learner.episode_returns)):  # the end, between two points
         measurements.measure(learner, step)
+    measurements.write_episodes()
     return measurements.result(learner)
+
+
+# -- the seeds of a cell as one batch -----------------------------------------------------
+def batchable(spec: RunSpec) -> bool:
+    """Whether ``spec``'s cell may run as one batch (:func:`execute_batch`).
+
+    Its learner's registry row says so (the tabular learners), its budget is in steps, its
+    exploration is epsilon-greedy or greedy and it keeps ``fast=True``. Whether its env
+    takes the compiled kernel is known only once made: :func:`execute_batch` runs the seeds
+    one by one when it does not.
+    """
+    config = spec.config
+    return (
+        learner_spec(spec.learner).batched
+        and spec.budget is not None
+        and spec.budget.unit == "steps"
+        and getattr(config, "exploration", None) in ("epsilon_greedy", "greedy")
+        and getattr(config, "fast", False) is True
+    )
+
+
+def execute_batch(store_path: str, runs: list[tuple[int, str, int]]) -> list[str]:
+    """Run the runs of one cell, ``(run id, run JSON, attempt)`` each, as one batch.
+
+    Every seed learns and is measured exactly as :func:`execute_run` would (the batched
+    kernel gives each seed its single run's trajectory, and the measurements are taken at
+    the same points through :class:`~rlcore.tabular.batched.SeedView`), so each run's rows
+    and result equal those of the run alone, wall times aside. The runs start in one
+    transaction and finish in one (each fenced by its attempt), so an interrupted batch
+    leaves none of them finished and the next runner redoes the batch. A failure fails every
+    run of the batch with the same error. Returns each run's status.
+    """
+    specs = [RunSpec.from_json(text) for _, text, _ in runs]
+    env = make_environment(specs[0].env)
+    if not _kernel_env(env):
+        return [execute_run(store_path, run, text, attempt=attempt)
+                for run, text, attempt in runs]  # fmt: skip
+    store = ResultsStore(store_path, verify=False)  # the runner verified it
+    try:
+        started = store.start_runs([(run, attempt) for run, _, attempt in runs])
+        statuses = ["finished" if ok else "stale" for ok in started]
+        live = [index for index, ok in enumerate(started) if ok]
+        writers = [MetricWriter(store, runs[i][0], runs[i][2], batch_size=1 << 62) for i in live]
+        try:
+            results = _learn_batch([specs[i] for i in live], env, writers) if live else []
+        except BaseException as error:
+            for writer in writers:
+                writer.fail(f"{type(error).__name__}: {error}")
+            if not isinstance(error, Exception):
+                raise
+            return ["failed" if ok else "stale" for ok in started]
+        finished = [writer.finished_attempt(result)
+                    for writer, result in zip(writers, results, strict=True)]  # fmt: skip
+        for index, ok in zip(live, store.finish_attempts(finished), strict=True):
+            statuses[index] = "finished" if ok else "stale"
+        return statuses
+    finally:
+        store.close()
+
+
+def _kernel_env(env: Any) -> bool:
+    from rlcore.tabular.simulator import kernel_env
+
+    return not isinstance(kernel_env(env), str)
+
+
+def _learn_batch(
+    specs: list[RunSpec], env: Any, writers: list[MetricWriter]
+) -> list[dict[str, Any]]:
+    """The seeds of one cell, stepped together, measured as :func:`_learn` measures one."""
+    from rlcore.tabular.batched import BatchedRun
+
+    first = specs[0]
+    assert first.budget is not None
+    seeds = [spawn_seeds(spec.seed, 2) for spec in specs]
+    measurements: list[_Measurements] = []
+    for spec, writer, (_, eval_seed) in zip(specs, writers, seeds, strict=True):
+        like = measurements[0] if measurements else None
+        measurements.append(_Measurements(spec, env, writer, eval_seed, like))
+    batch = BatchedRun(
+        env,
+        seeds=[learner_seed for learner_seed, _ in seeds],
+        learner=learner_spec(first.learner).learner_class,
+        config=first.config,
+        greedy_changes=measurements[0].diagnostics is not None,
+    )
+    every, amount = first.measure.eval_every, first.budget.amount
+    points = list(range(0, amount + 1, every))
+    if points[-1] != amount:  # the end, between two points
+        points.append(amount)
+    for target in points:
+        batch.advance(target)
+        for measured, view in zip(measurements, batch.views, strict=True):
+            measured.measure(view, measured.episodes(view))
+            if measured.diagnostics is not None and not measured.diagnostics.greedy_changes:
+                view.greedy_log = None  # found: this seed logs no more
+    results = []
+    for measured, view in zip(measurements, batch.views, strict=True):
+        measured.write_episodes()
+        results.append(measured.result(view))
+    return results
 
 
 # -- bandits ----------------------------------------------------------------------------

@@ -11,6 +11,10 @@ Tables:
   ``config`` is the run's JSON (:meth:`RunSpec.to_json`); ``result`` a small JSON of final
   arrays (values, policy); ``attempts`` numbers the run's attempts (the fencing token);
 - ``metrics(run, step, episode, name, value)``: what finished runs logged;
+- ``series(run, name, steps, episodes, "values")``: what finished runs logged in bulk (one
+  row per run and name: three little-endian arrays, int64, int64 and float64, of the same
+  length; :meth:`MetricWriter.log_series`), e.g. a value per episode; readers see each of
+  its entries as a row of ``metrics``, after the run's ``metrics`` rows of that name;
 - ``staged_metrics(run, attempt, ...)``: rows of attempts still running, written in batches.
 
 What the record guarantees:
@@ -18,7 +22,8 @@ What the record guarantees:
 - **A run's rows and its status commit together.** :class:`MetricWriter` stages rows in
   batches (memory stays flat); the final transaction deletes any rows of the run, moves the
   staged rows into ``metrics`` and marks the run ``finished``. A failed run records its
-  error and its rows are dropped, so no run ever holds rows from two attempts.
+  error and its rows are dropped, so no run ever holds rows from two attempts. Series are
+  kept in memory (they are compact arrays) and written in the final transaction.
 - **Stale attempts write nothing.** :meth:`ResultsStore.reset_run` opens a new attempt; a
   worker starts, stages and finishes only while its attempt is the run's current one and
   the run is ``running``, otherwise :class:`StaleAttemptError` and a rollback. A worker
@@ -51,12 +56,14 @@ import os
 import sqlite3
 import sys
 import time
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
 from types import TracebackType
 from typing import Any, TypeVar, cast
+
+import numpy as np
 
 from rlcore.experiments.export import export_csv, export_tensorboard
 
@@ -76,7 +83,8 @@ __all__ = [
 ]
 
 STORE_NAME = "results.sqlite"
-FORMAT, FORMAT_VERSION = "rlcore-results", 1
+FORMAT, FORMAT_VERSION = "rlcore-results", 2
+"""Format 2 added the ``series`` table; a format-1 store is upgraded in place on opening."""
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS rlcore_store (format TEXT NOT NULL, version INTEGER NOT NULL);
@@ -102,10 +110,26 @@ CREATE TABLE IF NOT EXISTS staged_metrics (
     episode INTEGER, name TEXT NOT NULL, value REAL NOT NULL
 );
 CREATE INDEX IF NOT EXISTS staged_by_run ON staged_metrics (run, attempt);
+CREATE TABLE IF NOT EXISTS series (
+    run INTEGER NOT NULL REFERENCES runs(id), name TEXT NOT NULL, steps BLOB NOT NULL,
+    episodes BLOB NOT NULL, "values" BLOB NOT NULL
+);
+CREATE INDEX IF NOT EXISTS series_by_run ON series (run, name);
 """
+
+Series = tuple[str, np.ndarray, np.ndarray, np.ndarray]
+"""(name, steps, episodes, values): one bulk metric of a run (:meth:`MetricWriter.log_series`)."""
 
 Row = tuple[int, int | None, int | None, str, float]
 """(run, step, episode, name, value): one metric row."""
+Finished = tuple[int, int, list[Row], float, dict[str, Any], Sequence[Series]]
+"""(run, attempt, rows, wall time, result, series): a finished attempt to write."""
+_SERIES_TYPES = (np.dtype("<i8"), np.dtype("<i8"), np.dtype("<f8"))
+
+
+def _blob(array: np.ndarray, dtype: np.dtype[Any]) -> bytes:
+    """A series array as stored: little-endian bytes of ``dtype``."""
+    return np.ascontiguousarray(array, dtype=dtype).tobytes()
 
 
 class StoreError(ValueError):
@@ -143,8 +167,14 @@ def _names_the_file(method: _F) -> _F:
 def package_versions() -> dict[str, str | None]:
     """Installed versions of rlcore, numpy, gymnasium and torch (None when absent).
 
-    Read from package metadata, so torch is never imported just to learn its version.
+    Read from package metadata, so torch is never imported just to learn its version; read
+    once per process (a run records them when it starts).
     """
+    return dict(_package_versions())
+
+
+@functools.cache
+def _package_versions() -> dict[str, str | None]:
     versions: dict[str, str | None] = {}
     for name in ("rlcore", "numpy", "gymnasium", "torch"):
         try:
@@ -227,6 +257,11 @@ class ResultsStore:
                             f"{self.path} is not an rlcore results store (damaged: {problem})"
                         )
             _set_pragmas(self.connection)
+            if tables and "series" not in tables:  # format 1: add the table, nothing else
+                self.connection.executescript(
+                    f"BEGIN IMMEDIATE; {_SCHEMA} UPDATE rlcore_store SET version = "
+                    f"{FORMAT_VERSION}; COMMIT;"
+                )
             if not tables:
                 self.connection.executescript(
                     f"BEGIN IMMEDIATE; {_SCHEMA} INSERT INTO rlcore_store SELECT "
@@ -388,6 +423,23 @@ class ResultsStore:
         return attempt
 
     @_names_the_file
+    def start_runs(self, attempts: Sequence[tuple[int, int]]) -> list[bool]:
+        """:meth:`start_run` of many (run, attempt) pairs in one transaction.
+
+        Returns whether each started; a stale one (not ``pending`` in that attempt) does not.
+        """
+        versions = json.dumps(package_versions())
+        with transaction(self.connection):
+            return [
+                self.connection.execute(
+                    "UPDATE runs SET status = 'running', started = ?, ended = NULL, versions = ?,"
+                    " worker = ? WHERE id = ? AND attempts = ? AND status = 'pending'",
+                    (time.time(), versions, os.getpid(), run, attempt),
+                ).rowcount == 1
+                for run, attempt in attempts
+            ]
+
+    @_names_the_file
     def fail_run(self, run: int, error: str) -> None:
         """Mark ``run`` failed with ``error`` and drop its rows (whatever its attempt)."""
         with transaction(self.connection):
@@ -412,6 +464,7 @@ class ResultsStore:
 
     def _drop_rows(self, run: int) -> None:
         self.connection.execute("DELETE FROM metrics WHERE run = ?", (run,))
+        self.connection.execute("DELETE FROM series WHERE run = ?", (run,))
         self.connection.execute("DELETE FROM staged_metrics WHERE run = ?", (run,))
 
     def _stale(self, run: int, attempt: int | None) -> StaleAttemptError:
@@ -447,29 +500,67 @@ class ResultsStore:
 
     @_names_the_file
     def finish_attempt(
-        self, run: int, attempt: int, rows: list[Row], wall_time: float, result: dict[str, Any]
+        self,
+        run: int,
+        attempt: int,
+        rows: list[Row],
+        wall_time: float,
+        result: dict[str, Any],
+        series: Sequence[Series] = (),
     ) -> None:
         """In one fenced transaction: replace the run's rows by the attempt's, mark it finished."""
         with transaction(self.connection):
-            cursor = self.connection.execute(
-                "UPDATE runs SET status = 'finished', ended = ?, wall_time = ?, result = ?, "
-                "error = NULL WHERE id = ? AND attempts = ? AND status = 'running'",
-                (time.time(), wall_time, json.dumps(result), run, attempt),
-            )
-            if cursor.rowcount != 1:
+            if not self._finish(run, attempt, rows, wall_time, result, series):
                 raise self._stale(run, attempt)  # rolls back
-            self.connection.execute("DELETE FROM metrics WHERE run = ?", (run,))
+
+    @_names_the_file
+    def finish_attempts(self, attempts: Sequence[Finished]) -> list[bool]:
+        """:meth:`finish_attempt` of many runs in one transaction; whether each was current.
+
+        A stale attempt among them writes nothing and leaves the others to finish.
+        """
+        with transaction(self.connection):
+            return [self._finish(*attempt) for attempt in attempts]
+
+    def _finish(
+        self,
+        run: int,
+        attempt: int,
+        rows: list[Row],
+        wall_time: float,
+        result: dict[str, Any],
+        series: Sequence[Series] = (),
+    ) -> bool:
+        cursor = self.connection.execute(
+            "UPDATE runs SET status = 'finished', ended = ?, wall_time = ?, result = ?, "
+            "error = NULL WHERE id = ? AND attempts = ? AND status = 'running'",
+            (time.time(), wall_time, json.dumps(result), run, attempt),
+        )
+        if cursor.rowcount != 1:
             self.connection.execute(
-                "INSERT INTO metrics (run, step, episode, name, value) SELECT run, step, "
-                "episode, name, value FROM staged_metrics WHERE run = ? AND attempt = ? "
-                "ORDER BY rowid",
-                (run, attempt),
+                "DELETE FROM staged_metrics WHERE run = ? AND attempt = ?", (run, attempt)
             )
-            self.connection.executemany(
-                "INSERT INTO metrics (run, step, episode, name, value) VALUES (?, ?, ?, ?, ?)",
-                rows,
-            )
-            self.connection.execute("DELETE FROM staged_metrics WHERE run = ?", (run,))
+            return False
+        self.connection.execute("DELETE FROM metrics WHERE run = ?", (run,))
+        self.connection.execute("DELETE FROM series WHERE run = ?", (run,))
+        self.connection.execute(
+            "INSERT INTO metrics (run, step, episode, name, value) SELECT run, step, "
+            "episode, name, value FROM staged_metrics WHERE run = ? AND attempt = ? "
+            "ORDER BY rowid",
+            (run, attempt),
+        )
+        self.connection.executemany(
+            "INSERT INTO metrics (run, step, episode, name, value) VALUES (?, ?, ?, ?, ?)",
+            rows,
+        )
+        self.connection.executemany(
+            'INSERT INTO series (run, name, steps, episodes, "values") VALUES (?, ?, ?, ?, ?)',
+            [(run, name, *(_blob(array, dtype) for array, dtype in
+                           zip(arrays, _SERIES_TYPES, strict=True)))
+             for name, *arrays in series],
+        )  # fmt: skip
+        self.connection.execute("DELETE FROM staged_metrics WHERE run = ?", (run,))
+        return True
 
     @_names_the_file
     def fail_attempt(self, run: int, attempt: int, message: str) -> None:
@@ -513,17 +604,40 @@ class ResultsStore:
 
     @_names_the_file
     def metric_rows(self, run: int, name: str) -> list[tuple[int | None, int | None, float]]:
-        """(step, episode, value) of metric ``name`` of finished run ``run``, in logging order."""
+        """(step, episode, value) of metric ``name`` of finished run ``run``, in logging order.
+
+        The run's ``metrics`` rows of that name, then the entries of its series of that name.
+        """
         cursor = self.connection.execute(
             "SELECT step, episode, value FROM metrics WHERE run = ? AND name = ? ORDER BY rowid",
             (run, name),
         )
-        return [(step, episode, float(value)) for step, episode, value in cursor.fetchall()]
+        rows = [(step, episode, float(value)) for step, episode, value in cursor.fetchall()]
+        for steps, episodes, values in self.series(run, name):
+            rows.extend(zip(steps.tolist(), episodes.tolist(), values.tolist(), strict=True))
+        return rows
+
+    @_names_the_file
+    def series(self, run: int, name: str) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """(steps, episodes, values) arrays of each series ``name`` of run ``run``."""
+        cursor = self.connection.execute(
+            'SELECT steps, episodes, "values" FROM series WHERE run = ? AND name = ? '
+            "ORDER BY rowid",
+            (run, name),
+        )
+        return [
+            tuple(np.frombuffer(blob, dtype=dtype) for blob, dtype in
+                  zip(row, _SERIES_TYPES, strict=True))  # type: ignore[misc]
+            for row in cursor.fetchall()
+        ]  # fmt: skip
 
     @_names_the_file
     def metric_names(self, run: int) -> list[str]:
         """The distinct metric names of ``run``."""
-        cursor = self.connection.execute("SELECT DISTINCT name FROM metrics WHERE run = ?", (run,))
+        cursor = self.connection.execute(
+            "SELECT name FROM metrics WHERE run = ? UNION SELECT name FROM series WHERE run = ?",
+            (run, run),
+        )
         return sorted(name for (name,) in cursor.fetchall())
 
     # -- export ---------------------------------------------------------------------------
@@ -546,6 +660,7 @@ class MetricWriter:
         self.store, self.run, self.attempt = store, run, attempt
         self.batch_size = max(1, int(batch_size))
         self.rows: list[Row] = []
+        self.series: list[Series] = []
         self.started = time.perf_counter()
         self.finished = False
 
@@ -557,6 +672,27 @@ class MetricWriter:
         if len(self.rows) >= self.batch_size:
             self.flush()
 
+    def log_series(self, name: str, steps: Any, episodes: Any, values: Any) -> None:
+        """Keep a bulk metric: ``values[i]`` at ``steps[i]`` and ``episodes[i]``.
+
+        1-D arrays of one length; written, with the rows, by :meth:`finish`.
+        """
+        step_array, episode_array, value_array = (
+            np.ascontiguousarray(array, dtype=dtype)
+            for array, dtype in zip((steps, episodes, values), _SERIES_TYPES, strict=True)
+        )
+        arrays = (step_array, episode_array, value_array)
+        if any(array.ndim != 1 or array.shape != step_array.shape for array in arrays):
+            shapes = [np.shape(array) for array in (steps, episodes, values)]
+            raise ValueError(f"series {name!r}: steps, episodes and values must be 1-D of one "
+                             f"length; got shapes {shapes}")  # fmt: skip
+        self.series.append((name, step_array, episode_array, value_array))
+
+    def finished_attempt(self, result: dict[str, Any] | None = None) -> Finished:
+        """What :meth:`ResultsStore.finish_attempts` writes for this attempt (the rows kept)."""
+        wall_time = time.perf_counter() - self.started
+        return (self.run, self.attempt, self.rows, wall_time, result or {}, self.series)
+
     def flush(self) -> None:
         """Stage the buffered rows in one transaction (not yet the run's metrics)."""
         if self.rows:
@@ -565,14 +701,13 @@ class MetricWriter:
 
     def finish(self, result: dict[str, Any] | None = None) -> None:
         """Commit the run's rows and mark it finished, in one fenced transaction."""
-        wall_time = time.perf_counter() - self.started
-        self.store.finish_attempt(self.run, self.attempt, self.rows, wall_time, result or {})
-        self.rows = []
+        self.store.finish_attempt(*self.finished_attempt(result))
+        self.rows, self.series = [], []
         self.finished = True
 
     def fail(self, message: str) -> None:
         """Record ``message`` as the run's error and drop its rows (fenced)."""
-        self.rows = []
+        self.rows, self.series = [], []
         self.store.fail_attempt(self.run, self.attempt, message)
 
     def __enter__(self) -> MetricWriter:

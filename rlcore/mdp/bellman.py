@@ -10,13 +10,12 @@ from __future__ import annotations
 import itertools
 import os
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
-from rlcore.mdp.csr import csr_matvec_add
+from rlcore.mdp.csr import bellman_sweep, gauss_seidel_sweep
 from rlcore.mdp.model import TabularMDP
 
 #: Dense T with at most this many entries is copied with gamma folded in.
@@ -38,16 +37,19 @@ __all__ = [
 class BellmanOperator:
     """Q = R + gamma T V for one MDP, with storage reused across sweeps.
 
-    Dense T is used as it is (no copy) through BLAS; sparse T as CSR. Terminal states are
-    worth 0: :meth:`backup` writes 0 there, so they never feed a bootstrap.
+    Dense T is used as it is (no copy) through BLAS; sparse T as CSR, swept by the compiled
+    kernels of :mod:`rlcore.mdp.csr` (Q rows, max over actions, difference and bounds in
+    one pass). Terminal states are worth 0: :meth:`backup` writes 0 there, so they never
+    feed a bootstrap.
 
     Args:
         mdp: the MDP.
         dtype: float64 (default) or float32 (a float32 copy of T: half the bytes per sweep).
-        threads: for sparse T, the number of row blocks multiplied in parallel threads
-            (SciPy's CSR product releases the GIL). Default: the available cores, at most
-            4, when T has at least PARALLEL_NONZEROS nonzeros, else 1. Dense T uses BLAS's
-            own threads (limit them with threadpoolctl).
+        threads: for sparse T, the number of blocks of states swept in parallel threads
+            (the kernels release the GIL; the result does not depend on the number).
+            Default: the available cores, at most 4, when T has at least PARALLEL_NONZEROS
+            nonzeros, else 1. Dense T uses BLAS's own threads (limit them with
+            threadpoolctl). A Gauss-Seidel sweep is sequential: one thread.
 
     """
 
@@ -63,8 +65,9 @@ class BellmanOperator:
         self.sparse = sp.issparse(matrix)
         self.rewards = mdp.rewards.reshape(-1).astype(dtype)
         self.terminal = np.flatnonzero(mdp.terminal)
+        self._terminal_mask = np.array(mdp.terminal)
         self._q = np.empty(self.num_states * self.num_actions, dtype=dtype)
-        self._blocks: list[_Block] = []
+        self._blocks: list[tuple[int, int]] = []
         self._pool: ThreadPoolExecutor | None = None
         if not self.sparse:
             if matrix.size <= SMALL_DENSE_ENTRIES:  # cheap to copy: fold gamma in, save a pass
@@ -79,18 +82,8 @@ class BellmanOperator:
         threads = _default_threads(self.matrix.nnz) if threads is None else threads
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise ValueError(f"threads must be a positive integer; got {threads!r}")
-        self._blocks = [
-            _Block(
-                start,
-                stop,
-                block,
-                self.terminal[
-                    (self.terminal >= start // self.num_actions)
-                    & (self.terminal < stop // self.num_actions)
-                ],
-            )
-            for start, stop, block in _row_blocks(self.matrix, threads, self.num_actions)
-        ]
+        self._blocks = _state_blocks(self.matrix.indptr, threads, self.num_actions)
+        self._scratch = np.empty(self.num_states, dtype=dtype)
         if len(self._blocks) > 1:
             self._pool = ThreadPoolExecutor(len(self._blocks))
 
@@ -98,32 +91,20 @@ class BellmanOperator:
         if getattr(self, "_pool", None) is not None:
             self._pool.shutdown(wait=False)  # type: ignore[union-attr]
 
-    def _multiply(self, block: _Block, values: np.ndarray) -> None:
-        """Write R + (gamma T) V into the block's rows of the Q storage."""
-        start, stop, matrix = block.start, block.stop, block.matrix
-        out = self._q[start:stop]
-        np.copyto(out, self.rewards[start:stop])
-        csr_matvec_add(matrix, values, out)  # accumulates into R: one pass over the nonzeros
+    def _sparse_sweep(self, values: np.ndarray, out: np.ndarray) -> tuple[float, float]:
+        """Q rows into the Q storage, max_a Q into ``out``; bounds of ``out - values``."""
+        vector = values.astype(self.dtype, copy=False)
 
-    def _map(self, work: Any) -> list[Any]:
-        """Run ``work(block)`` on every row block, in the thread pool when there is one."""
+        def work(block: tuple[int, int]) -> tuple[float, float]:
+            return bellman_sweep(
+                self.matrix, self.rewards, self._terminal_mask, vector, out, self._q, block
+            )
+
         if self._pool is None:
-            return [work(block) for block in self._blocks]
-        return list(self._pool.map(work, self._blocks))
-
-    def _sweep_block(
-        self, block: _Block, values: np.ndarray, out: np.ndarray, difference: np.ndarray
-    ) -> tuple[float, float]:
-        """One block's share of a sweep: its Q rows, max over actions, difference, bounds."""
-        self._multiply(block, values)
-        first, last = block.start // self.num_actions, block.stop // self.num_actions
-        rows = self._q[block.start : block.stop].reshape(-1, self.num_actions)
-        max_over_actions(rows, out[first:last])
-        if block.terminal.size:
-            out[block.terminal] = 0.0
-        change = difference[first:last]
-        np.subtract(out[first:last], values[first:last], out=change)
-        return float(change.min()), float(change.max())
+            bounds = [work(block) for block in self._blocks]
+        else:
+            bounds = list(self._pool.map(work, self._blocks))
+        return min(bound[0] for bound in bounds), max(bound[1] for bound in bounds)
 
     @property
     def nbytes(self) -> int:
@@ -136,8 +117,7 @@ class BellmanOperator:
     def q_values(self, values: np.ndarray) -> np.ndarray:
         """Q of shape (S, A) for V, which must be 0 on terminal states (reused storage)."""
         if self.sparse:
-            vector = values.astype(self.dtype, copy=False)
-            self._map(lambda block: self._multiply(block, vector))
+            self._sparse_sweep(values, self._scratch)
         else:
             np.dot(self.matrix, values, out=self._q)
             if self._scale != 1.0:
@@ -147,6 +127,9 @@ class BellmanOperator:
 
     def backup(self, values: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Write max_a Q(s, a) into ``out`` (0 on terminal states) and return Q (S, A)."""
+        if self.sparse:
+            self._sparse_sweep(values, out)
+            return self._q.reshape(self.num_states, self.num_actions)
         q_values = self.q_values(values)
         max_over_actions(q_values, out)
         if self.terminal.size:
@@ -154,33 +137,36 @@ class BellmanOperator:
         return q_values
 
     def sweep(
-        self, values: np.ndarray, out: np.ndarray, difference: np.ndarray
+        self, values: np.ndarray, out: np.ndarray, difference: np.ndarray | None = None
     ) -> tuple[np.ndarray, float, float]:
         """One sweep of value iteration with its stopping statistics.
 
-        Writes max_a Q(s, a) into ``out`` (0 on terminal states) and ``out - values`` into
-        ``difference``; returns (Q (S, A), min difference, max difference). For sparse T each
-        thread does all of this for its own block of states.
+        Writes max_a Q(s, a) into ``out`` (0 on terminal states) and, for dense T,
+        ``out - values`` into ``difference``; returns (Q (S, A), min difference, max
+        difference). For sparse T each thread does all of this for its own block of
+        states, in one pass (``difference`` is not written).
+        """
+        if self.sparse:
+            low, high = self._sparse_sweep(values, out)
+            return self._q.reshape(self.num_states, self.num_actions), low, high
+        q_values = self.backup(values, out)
+        if difference is None:
+            difference = np.empty_like(out)
+        np.subtract(out, values, out=difference)
+        return q_values, float(difference.min()), float(difference.max())
+
+    def gauss_seidel(self, old: np.ndarray, new: np.ndarray, reverse: bool) -> tuple[float, float]:
+        """One Gauss-Seidel sweep from ``old`` into ``new`` (sparse T only, one thread).
+
+        States in increasing order (decreasing with ``reverse``), each reading the values
+        already updated from ``new``; returns the bounds of B(old) - old, the synchronous
+        residual of ``old``, equal bit for bit to those of :meth:`sweep` from ``old``.
         """
         if not self.sparse:
-            q_values = self.backup(values, out)
-            np.subtract(out, values, out=difference)
-            return q_values, float(difference.min()), float(difference.max())
-        vector = values.astype(self.dtype, copy=False)
-        bounds = self._map(lambda block: self._sweep_block(block, vector, out, difference))
-        low = min(bound[0] for bound in bounds)
-        high = max(bound[1] for bound in bounds)
-        return self._q.reshape(self.num_states, self.num_actions), low, high
-
-
-@dataclass(frozen=True)
-class _Block:
-    """Rows start..stop of T (whole states), their CSR view and their terminal states."""
-
-    start: int
-    stop: int
-    matrix: sp.csr_matrix
-    terminal: np.ndarray
+            raise ValueError("Gauss-Seidel sweeps need a sparse MDP")
+        return gauss_seidel_sweep(
+            self.matrix, self.rewards, self._terminal_mask, old, new, reverse=reverse
+        )
 
 
 def _default_threads(nonzeros: int) -> int:
@@ -191,30 +177,13 @@ def _default_threads(nonzeros: int) -> int:
     return max(1, min(4, available or 1))
 
 
-def _row_blocks(
-    matrix: sp.csr_matrix, count: int, align: int
-) -> list[tuple[int, int, sp.csr_matrix]]:
-    """Split CSR rows into ``count`` blocks of about equal nonzeros (views of its data).
-
-    Cuts fall on multiples of ``align`` (A), so that a block holds whole states.
-    """
-    targets = np.linspace(0, matrix.nnz, count + 1)
-    cuts = np.searchsorted(matrix.indptr, targets).clip(0, matrix.shape[0])
-    cuts = np.unique(cuts // align * align)
-    cuts[0], cuts[-1] = 0, matrix.shape[0]
-    blocks = []
-    for start, stop in itertools.pairwise(cuts):
-        low, high = matrix.indptr[start], matrix.indptr[stop]
-        block = sp.csr_matrix(
-            (
-                matrix.data[low:high],
-                matrix.indices[low:high],
-                matrix.indptr[start : stop + 1] - low,
-            ),
-            shape=(int(stop - start), matrix.shape[1]),
-        )
-        blocks.append((int(start), int(stop), block))
-    return blocks
+def _state_blocks(indptr: np.ndarray, count: int, num_actions: int) -> list[tuple[int, int]]:
+    """Split the states into ``count`` runs (first, last) of about equal nonzeros."""
+    num_states = (indptr.shape[0] - 1) // num_actions
+    targets = np.linspace(0, indptr[-1], count + 1)
+    cuts = np.unique(np.searchsorted(indptr[::num_actions], targets).clip(0, num_states))
+    cuts[0], cuts[-1] = 0, num_states
+    return [(int(first), int(last)) for first, last in itertools.pairwise(cuts) if last > first]
 
 
 def max_over_actions(q_values: np.ndarray, out: np.ndarray) -> np.ndarray:

@@ -50,25 +50,31 @@ def _dense_transitions(transitions: Any) -> np.ndarray:
     return np.ascontiguousarray(array, dtype=np.float64)
 
 
-def _validate_dense(transitions: np.ndarray) -> None:
-    smallest = transitions.min()  # NaN propagates, so one pass catches NaN and negatives
+def _validate_dense(
+    transitions: np.ndarray, num_actions: int, rows: np.ndarray | None = None
+) -> None:
+    """Validate T as rows (n, S): all of it (row s * A + a), or a block of its rows ``rows``."""
+    smallest = transitions.min(initial=0.0)  # NaN propagates: one pass for NaN and negatives
     if not smallest >= 0:
-        bad = ~(transitions >= 0)
-        s, a, s_next = _first_index(bad)
+        row, s_next = _first_index(~(transitions >= 0))
+        s, a = divmod(int(row if rows is None else rows[row]), num_actions)
         raise ValueError(
-            f"transitions[{s}, {a}, {s_next}] = {transitions[s, a, s_next]} is not a "
+            f"transitions[{s}, {a}, {s_next}] = {transitions[row, s_next]} is not a "
             "probability (negative or NaN)"
         )
-    _validate_row_sums(transitions.sum(axis=2), transitions.shape[1])
+    _validate_row_sums(transitions.sum(axis=1), num_actions, rows)
 
 
-def _validate_row_sums(row_sums: np.ndarray, num_actions: int) -> None:
-    row_sums = row_sums.reshape(-1, num_actions)
+def _validate_row_sums(
+    row_sums: np.ndarray, num_actions: int, rows: np.ndarray | None = None
+) -> None:
+    """Check that each row of T (or of its rows ``rows``, for a block of them) sums to 1."""
     bad = ~(np.abs(row_sums - 1.0) <= ROW_SUM_TOLERANCE)
     if bad.any():
-        s, a = _first_index(bad)
+        row = int(np.argmax(bad))
+        s, a = divmod(int(row if rows is None else rows[row]), num_actions)
         raise ValueError(
-            f"transitions[{s}, {a}, :] sums to {float(row_sums[s, a])!r}; each row T(s, a, .) "
+            f"transitions[{s}, {a}, :] sums to {float(row_sums[row])!r}; each row T(s, a, .) "
             f"must sum to 1 (within {ROW_SUM_TOLERANCE:g})"
         )
 
@@ -93,21 +99,71 @@ def _stack_actions(transitions: Sequence[Any]) -> sp.csr_matrix:
     return sp.csr_matrix(sp.vstack(blocks, format="csr")[order])
 
 
-def _sparse_matrix(matrix: sp.csr_matrix, num_actions: int) -> sp.csr_matrix:
-    """Validate a CSR T of shape (S * A, S), row s * A + a; return it canonical."""
+def _sparse_matrix(
+    matrix: sp.csr_matrix, num_actions: int, rows: np.ndarray | None = None
+) -> sp.csr_matrix:
+    """Validate a CSR T (S * A, S), row s * A + a, or T's rows ``rows``; return it canonical."""
     matrix.sum_duplicates()
     matrix.sort_indices()
     bad = ~(matrix.data >= 0) | ~np.isfinite(matrix.data)
     if bad.any():
         entry = int(np.argmax(bad))
         row = int(np.searchsorted(matrix.indptr, entry, side="right") - 1)
-        s, a = divmod(row, num_actions)
+        s, a = divmod(int(row if rows is None else rows[row]), num_actions)
         raise ValueError(
             f"transitions[{s}, {a}, {int(matrix.indices[entry])}] = {matrix.data[entry]} is not "
             "a probability (negative or not finite)"
         )
-    _validate_row_sums(np.asarray(matrix.sum(axis=1)).ravel(), num_actions)
+    _validate_row_sums(np.asarray(matrix.sum(axis=1)).ravel(), num_actions, rows)
     return matrix
+
+
+def _replace_csr_rows(
+    matrix: sp.csr_matrix, rows: np.ndarray, block: sp.csr_matrix
+) -> sp.csr_matrix:
+    """``matrix`` with its rows ``rows`` (increasing) replaced by those of the canonical ``block``.
+
+    Written in place when every row keeps its number of nonzeros; otherwise the nonzeros are
+    copied once into new arrays. Either way rows stay in order and columns sorted.
+    """
+    indptr, starts = matrix.indptr, block.indptr
+    old_lengths, new_lengths = indptr[rows + 1] - indptr[rows], np.diff(starts)
+    if np.array_equal(old_lengths, new_lengths):
+        entries = np.repeat(indptr[rows] - starts[:-1], new_lengths) + np.arange(block.nnz)
+        matrix.data[entries], matrix.indices[entries] = block.data, block.indices
+        return matrix
+    # The old nonzeros kept lie between the rows replaced, cuts[2i]:cuts[2i + 1].
+    cuts = [0, *np.column_stack([indptr[rows], indptr[rows + 1]]).ravel().tolist(), matrix.nnz]
+    new = starts.tolist()
+
+    def spliced(old: np.ndarray, added: np.ndarray) -> np.ndarray:
+        pieces = [old[: cuts[1]]]
+        for i in range(rows.size):
+            pieces += [added[new[i] : new[i + 1]], old[cuts[2 * i + 2] : cuts[2 * i + 3]]]
+        return np.concatenate(pieces)
+
+    gained = np.concatenate([[0], np.cumsum(new_lengths - old_lengths)])  # after each row
+    index_type = np.int64 if matrix.nnz + gained[-1] > np.iinfo(np.int32).max else indptr.dtype
+    segments = np.diff([0, *(rows + 1).tolist(), indptr.size])
+    new_indptr = indptr.astype(index_type) + np.repeat(gained.astype(index_type), segments)
+    indices = spliced(matrix.indices, block.indices).astype(index_type, copy=False)
+    replaced = sp.csr_matrix(
+        (spliced(matrix.data, block.data), indices, new_indptr), shape=matrix.shape, copy=False
+    )
+    replaced.has_sorted_indices = True
+    return replaced
+
+
+def _check_rows(pairs: Any, num_rows: int) -> np.ndarray:
+    """The rows s * A + a given to :meth:`TabularMDP.update_rows`, checked increasing."""
+    array = np.asarray(pairs)
+    integers = array.ndim == 1 and (array.dtype.kind in "iu" or array.size == 0)
+    rows = array.astype(np.int64) if integers else np.array([-1])
+    if rows.size and (rows[0] < 0 or rows[-1] >= num_rows or np.any(np.diff(rows) <= 0)):
+        raise ValueError(
+            f"pairs must be increasing rows s * A + a in 0..{num_rows - 1}; got {pairs!r}"
+        )
+    return rows
 
 
 def _sparse_from_argument(transitions: Any, rewards: Any) -> tuple[sp.csr_matrix, int, int]:
@@ -184,11 +240,12 @@ class TabularMDP:
             self._matrix: np.ndarray | sp.csr_matrix = matrix
         else:
             dense = _dense_transitions(transitions)
-            _validate_dense(dense)
+            _validate_dense(dense.reshape(-1, dense.shape[2]), dense.shape[1])
             num_states, num_actions = dense.shape[0], dense.shape[1]
             self._dense = _frozen(dense)
             self._matrix = _frozen(dense.reshape(num_states * num_actions, num_states))
         self._num_states, self._num_actions = num_states, num_actions
+        self._owns_arrays = False  # may update_rows write T and R? (not the caller's, a clone's)
         self._rewards, self._transition_rewards = self._check_rewards(rewards)
         self._gamma = self._check_gamma(gamma)
         self._terminal = _frozen(self._check_terminal(terminal))
@@ -342,11 +399,82 @@ class TabularMDP:
         """Optional action labels."""
         return self._action_names
 
+    def update_rows(
+        self, pairs: Any, transitions: Any, rewards: Any, *, terminal: Any = None
+    ) -> None:
+        """Replace T(s, a, .) and R(s, a) of some pairs in place, validating those rows only.
+
+        Only for the code that built this MDP and keeps it to itself, such as
+        :class:`~rlcore.model_based.EstimatedMDP` (a learner's estimated model, a few rows
+        of which change per step); never for an MDP you were given, such as ``env.mdp``:
+        whatever holds it sees it change (arrays taken from it may or may not show it; a
+        TabularEnv on it samples the old rows). Solutions computed before are unaffected.
+
+        The rows are checked as the constructor checks T and R, and a refused update
+        changes nothing; afterwards the MDP is what the constructor would build with these
+        rows (validated, read-only, a sparse T canonical). A sparse T is written in place
+        when each row keeps its number of nonzeros, else copied once; arrays the MDP does
+        not own (the caller's, built on without a copy; those shared with :meth:`with_gamma`
+        clones) are copied first. Refused for an MDP given R(s, a, s').
+
+        Args:
+            pairs: the rows s * A + a to replace, increasing, shape (k,).
+            transitions: their new T(s, a, .), shape (k, S), an array or a scipy.sparse
+                matrix (for a dense or a sparse MDP alike).
+            rewards: their new R(s, a), shape (k,).
+            terminal: a new terminal mask (S,); None keeps the current one.
+
+        >>> mdp = TabularMDP([[[1.0, 0.0]], [[0.0, 1.0]]], [[0.0], [1.0]], gamma=0.9)
+        >>> mdp.update_rows([0], [[0.5, 0.5]], [2.0])
+        >>> mdp.transitions[0, 0].tolist(), mdp.rewards[:, 0].tolist()
+        ([0.5, 0.5], [2.0, 1.0])
+
+        """
+        if self._transition_rewards is not None:
+            raise ValueError("update_rows needs an MDP given R(s, a), not R(s, a, s')")
+        num_states, num_actions = self._num_states, self._num_actions
+        rows = _check_rows(pairs, num_states * num_actions)
+        shape = transitions.shape if sp.issparse(transitions) else np.shape(transitions)
+        if shape != (rows.size, num_states):
+            raise ValueError(f"transitions has shape {shape}; expected ({rows.size}, {num_states})")
+        values = np.array(rewards, dtype=np.float64)
+        if values.shape != (rows.size,) or not np.all(np.isfinite(values)):
+            raise ValueError(f"rewards must be finite, of shape ({rows.size},); got {rewards!r}")
+        if self._dense is None:
+            block: Any = sp.csr_matrix(transitions, dtype=np.float64, copy=True)
+            block = _sparse_matrix(block, num_actions, rows)
+        else:
+            block = transitions.toarray() if sp.issparse(transitions) else transitions
+            block = np.asarray(block, dtype=np.float64)
+            _validate_dense(block, num_actions, rows)
+        mask = None if terminal is None else _frozen(self._check_terminal(terminal))
+        self._write_rows(rows, block, values)
+        self._terminal = self._terminal if mask is None else mask
+
+    def _write_rows(self, rows: np.ndarray, block: Any, rewards: np.ndarray) -> None:
+        """Write checked rows into T and R (into copies first unless the MDP owns them)."""
+        own = self._owns_arrays
+        reward_table = self._rewards if own else self._rewards.copy()
+        reward_table.flags.writeable = True
+        reward_table.reshape(-1)[rows] = rewards
+        self._rewards = _frozen(reward_table)
+        if self._dense is not None:
+            dense = self._dense if own else self._dense.copy()
+            dense.flags.writeable = True
+            dense.reshape(-1, self._num_states)[rows] = block
+            self._dense = _frozen(dense)
+            self._matrix = _frozen(dense.reshape(-1, self._num_states))
+        else:
+            matrix: Any = self._matrix if own else self._matrix.copy()
+            self._matrix = _replace_csr_rows(matrix, rows, block)
+        self._owns_arrays = True
+
     def with_gamma(self, gamma: float) -> TabularMDP:
         """Return the same MDP with another discount (arrays shared, not copied)."""
         clone = object.__new__(TabularMDP)
         clone.__dict__.update(self.__dict__)
         clone._gamma = self._check_gamma(gamma)
+        clone._owns_arrays = self._owns_arrays = False  # shared now: update_rows copies first
         return clone
 
     def __repr__(self) -> str:

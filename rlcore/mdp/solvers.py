@@ -27,6 +27,15 @@ from rlcore.mdp.bellman import (
     trapped_states,
 )
 from rlcore.mdp.model import TabularMDP
+from rlcore.mdp.sweeps import (
+    StoppingTest,
+    Sweeper,
+    SweepRun,
+    choose_sweeps,
+    gauss_seidel_sweeps,
+    progress_bar,
+    synchronous_sweeps,
+)
 
 __all__ = [
     "FiniteHorizonSolution",
@@ -43,6 +52,8 @@ __all__ = [
 _DENSE_SOLVE_STATES = 3000
 #: Largest S of a sparse MDP solved by a sparse LU factorisation (larger ones: BiCGSTAB).
 _SPARSE_SOLVE_STATES = 50_000
+#: Smallest S of a sparse MDP that ``value_iteration(sweeps="auto")`` solves by Gauss-Seidel.
+GAUSS_SEIDEL_STATES = 100_000
 
 
 @dataclass(frozen=True)
@@ -141,28 +152,47 @@ def value_iteration(
     initial_values: Any = None,
     dtype: Any = np.float64,
     threads: int | None = None,
+    sweeps: Literal["auto", "synchronous", "gauss-seidel"] = "auto",
+    progress: bool = False,
 ) -> Solution:
     """Solve ``mdp`` by value iteration: V_(k+1)(s) = max_a [R(s, a) + gamma T V_k (s, a)].
 
-    Stopping (Puterman, *Markov Decision Processes*, 6.6): with d = V_(k+1) - V_k, l = min d
-    and u = max d, MacQueen's bounds give V* in [V_(k+1) + g l, V_(k+1) + g u] with
-    g = gamma / (1 - gamma), and the greedy policy of V_k is g (u - l)-optimal. The default
-    ``stopping="span"`` stops when g (u - l) < tol and returns the midpoint of the bounds,
-    within tol / 2 of V*; ``"sup"`` stops when 2 g max|d| < tol and returns V_(k+1). Either
-    way, ``converged=True`` means values within ``tol`` of V* and a ``tol``-optimal policy.
-    With gamma = 1 (allowed when every policy reaches a terminal state) iterations are
-    confirmed by an exact evaluation of the greedy policy.
+    Stopping (Puterman, *Markov Decision Processes*, 6.6): with d = B V - V for the Bellman
+    optimality operator B, l = min d and u = max d, MacQueen's bounds give V* in
+    [B V + g l, B V + g u] with g = gamma / (1 - gamma), and the greedy policy of V is
+    g (u - l)-optimal. The default ``stopping="span"`` stops when g (u - l) < tol and
+    returns the midpoint of the bounds, within tol / 2 of V*; ``"sup"`` stops when
+    2 g max|d| < tol and returns B V. Either way, ``converged=True`` means values within
+    ``tol`` of V* and a ``tol``-optimal policy. With gamma = 1 (allowed when every policy
+    reaches a terminal state) iterations are confirmed by an exact evaluation of the
+    greedy policy.
+
+    Sweeps (``sweeps=``): ``"synchronous"`` computes V_(k+1) from V_k alone (one
+    matrix-vector product; d is its own difference). ``"gauss-seidel"`` (sparse MDPs)
+    updates the states one after another in place, in increasing then decreasing order by
+    turns, each reading the values already updated and solving for its own
+    self-transition (Puterman 6.3.3), which needs far fewer sweeps on large sparse models;
+    each sweep also sums the synchronous B V of the values it starts from, so the stopping
+    test above is the same synchronous residual test, and one more synchronous pass gives
+    the Q-values returned. ``"auto"`` (default): Gauss-Seidel for sparse MDPs of at least
+    GAUSS_SEIDEL_STATES states with gamma < 1, synchronous otherwise.
+
+    ``iterations`` counts the sweeps (all of them, the probe's included; not the one
+    synchronous pass that gives a Gauss-Seidel solve its final Q-values).
 
     Args:
         initial_values: V_0 (S,), e.g. a previous solution, to warm-start; default 0.
         dtype: float64, or float32 to halve the bytes each sweep reads (values then carry
             float32 rounding, about 1e-7 relative).
+        threads: threads of a sparse synchronous sweep (see BellmanOperator).
+        progress: show a progress bar (tqdm, on stderr) once the solve has taken a second.
 
     """
     tol = _check_tol(tol)
     max_iterations = _check_positive_int(max_iterations, "max_iterations")
     if stopping not in ("span", "sup"):
         raise ValueError(f"stopping must be 'span' or 'sup'; got {stopping!r}")
+    method = _sweep_method(mdp, sweeps)
     _refuse_divergent(mdp, "value_iteration")
     operator = BellmanOperator(mdp, dtype, threads)
     values = np.zeros(mdp.num_states, dtype=operator.dtype)
@@ -170,30 +200,56 @@ def value_iteration(
         values[:] = np.where(
             mdp.terminal, 0.0, _check_values(mdp, initial_values, "initial_values")
         )
-    if mdp.gamma == 1.0:
-        return _value_iteration_undiscounted(mdp, operator, values, tol, max_iterations)
-    return _value_iteration_discounted(operator, mdp, values, tol, max_iterations, stopping)
+    test = StoppingTest(mdp.gamma, tol, stopping)
+    with progress_bar(progress, tol) as bar:
+        if method == "auto":
+            sweeper, run, spent = choose_sweeps(operator, values, test, max_iterations, bar)
+        else:
+            sweeper = gauss_seidel_sweeps if method == "gauss-seidel" else synchronous_sweeps
+            run = sweeper(operator, values, test, max_iterations, bar)
+            spent = run.sweeps
+        return _finish(mdp, operator, sweeper, run, spent, test, max_iterations, bar)
 
 
-def _value_iteration_discounted(
-    operator: BellmanOperator,
+def _finish(
     mdp: TabularMDP,
-    values: np.ndarray,
-    tol: float,
+    operator: BellmanOperator,
+    sweeper: Sweeper,
+    run: SweepRun,
+    spent: int,
+    test: StoppingTest,
     max_iterations: int,
-    stopping: str,
+    bar: Any,
 ) -> Solution:
-    factor = mdp.gamma / (1.0 - mdp.gamma)
-    updated = np.empty_like(values)
-    difference = np.empty_like(values)
-    for iteration in range(1, max_iterations + 1):
-        q_values, low, high = operator.sweep(values, updated, difference)
-        values, updated = updated, values
-        if stopping == "span" and factor * (high - low) < tol:
-            return _solution(mdp, q_values, factor * (low + high) / 2.0, iteration, True)
-        if stopping == "sup" and 2.0 * factor * max(high, -low) < tol:
-            return _solution(mdp, q_values, 0.0, iteration, True)
-    return _solution(mdp, q_values, 0.0, max_iterations, False)
+    """Sweep on from ``run`` until the test passes (and, if gamma = 1, is confirmed)."""
+    while True:
+        if run.passed:
+            q_values = operator.q_values(run.values) if run.q_values is None else run.q_values
+            if mdp.gamma < 1.0:
+                return _solution(mdp, q_values, test.shift(run.low, run.high), spent, True)
+            confirmed = _confirm_undiscounted(mdp, q_values, test.tol, spent)
+            if isinstance(confirmed, Solution):
+                return confirmed
+            run.values[:] = confirmed  # go on from the greedy policy's exact values
+        if spent >= max_iterations:
+            return _solution(mdp, operator.q_values(run.values), 0.0, spent, False)
+        run = sweeper(operator, run.values, test, max_iterations - spent, bar)
+        spent += run.sweeps
+
+
+def _sweep_method(mdp: TabularMDP, sweeps: str) -> str:
+    """"synchronous", "gauss-seidel" or "auto" (choose by a probe), from ``sweeps``."""
+    if sweeps not in ("auto", "synchronous", "gauss-seidel"):
+        raise ValueError(
+            f"sweeps must be 'auto', 'synchronous' or 'gauss-seidel'; got {sweeps!r}"
+        )
+    if sweeps == "gauss-seidel" and not mdp.is_sparse:
+        raise ValueError("sweeps='gauss-seidel' needs a sparse MDP (scipy.sparse transitions)")
+    if sweeps != "auto":
+        return sweeps
+    if mdp.is_sparse and mdp.num_states >= GAUSS_SEIDEL_STATES and mdp.gamma < 1.0:
+        return "auto"
+    return "synchronous"
 
 
 def _solution(
@@ -209,24 +265,16 @@ def _solution(
     return Solution(values, q_final, policy, iterations, bool(converged))
 
 
-def _value_iteration_undiscounted(
-    mdp: TabularMDP, operator: BellmanOperator, values: np.ndarray, tol: float, max_iterations: int
-) -> Solution:
-    updated = np.empty_like(values)
-    iteration = 0
-    while iteration < max_iterations:
-        iteration += 1
-        q_values = operator.backup(values, updated)
-        change = float(np.max(np.abs(updated - values)))
-        values, updated = updated, values
-        if change < tol:
-            policy = np.argmax(q_values, axis=1)
-            exact = _evaluate(mdp, policy)
-            q_exact = q_from_values(mdp, exact)
-            if float(np.max(q_exact.max(axis=1) - exact)) <= tol * 1e-3:
-                return _solution(mdp, q_exact, 0.0, iteration, True)
-            values[:] = exact
-    return _solution(mdp, operator.q_values(values).copy(), 0.0, iteration, False)
+def _confirm_undiscounted(
+    mdp: TabularMDP, q_values: np.ndarray, tol: float, iterations: int
+) -> Solution | np.ndarray:
+    """With gamma = 1: the exact solution if the greedy policy of Q is optimal, else V^pi."""
+    policy = np.argmax(q_values, axis=1)
+    exact = _evaluate(mdp, policy)
+    q_exact = q_from_values(mdp, exact)
+    if float(np.max(q_exact.max(axis=1) - exact)) <= tol * 1e-3:
+        return _solution(mdp, q_exact, 0.0, iterations, True)
+    return exact
 
 
 def _evaluate(mdp: TabularMDP, policy: np.ndarray) -> np.ndarray:

@@ -1,7 +1,8 @@
 """Model-based reinforcement learning (section 13.3): the estimated model and its learners.
 
 - :class:`TransitionCounts` and :func:`laplace_estimate`: #(s, a, s'), T-hat, R-hat, and
-  the estimated MDP (``to_mdp``);
+  the estimated MDP (``to_mdp``); :class:`EstimatedMDP`: that MDP kept up to date in place,
+  row by row, as the counts grow;
 - :class:`ModelBasedAgent`: certainty equivalence, re-planning with warm-started value
   iteration, explored epsilon-greedily or by R-max optimism;
 - :class:`DynaQ` and :class:`PrioritizedSweeping`: Q-learning helped by planning updates
@@ -25,6 +26,7 @@ from rlcore.model_based.config import (
 )
 from rlcore.model_based.counts import DENSE_COUNT_LIMIT, TransitionCounts, laplace_estimate
 from rlcore.model_based.dyna import DynaQ
+from rlcore.model_based.estimate import EstimatedMDP
 from rlcore.model_based.prioritized_sweeping import PrioritizedSweeping
 
 __all__ = [
@@ -33,6 +35,7 @@ __all__ = [
     "REPLANNING",
     "DynaQ",
     "DynaQConfig",
+    "EstimatedMDP",
     "ModelBasedAgent",
     "ModelBasedConfig",
     "PrioritizedSweeping",

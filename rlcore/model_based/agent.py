@@ -7,7 +7,9 @@ the estimated MDP,
     Q(s, a) = R-hat(s, a) + gamma sum_s' T-hat(s, a, s') max_a' Q(s', a'),
 
 found by :func:`rlcore.mdp.value_iteration` warm-started from the previous values (after
-one step only one row of the model has changed, so a few sweeps suffice).
+one step only one row of the model has changed, so a few sweeps suffice). The estimated MDP
+is not rebuilt for a re-plan: an :class:`~rlcore.model_based.estimate.EstimatedMDP`
+rewrites in place the rows of the pairs observed since the last one.
 
 Exploration is epsilon-greedy, or optimism in the face of uncertainty: with R-max (Brafman
 and Tennenholtz, *R-max - a general polynomial time algorithm for near-optimal
@@ -30,9 +32,10 @@ import numpy as np
 
 from rlcore.configuration import build_config
 from rlcore.exploration import EpsilonGreedy, greedy_action
-from rlcore.mdp import value_iteration
+from rlcore.mdp import TabularMDP, value_iteration
 from rlcore.model_based.config import EXPLORATIONS, REPLANNING, ModelBasedConfig
 from rlcore.model_based.counts import TransitionCounts
+from rlcore.model_based.estimate import EstimatedMDP
 from rlcore.model_based.learner import ModelLearner
 from rlcore.validation import check_discrete
 
@@ -88,6 +91,7 @@ class ModelBasedAgent(ModelLearner):
         self.model = TransitionCounts(self.num_states, self.num_actions)
         self._smoothing = self._resolve_smoothing()
         self._max_reward = self._resolve_max_reward()
+        self._estimate = self._estimate_of(self.model)
         self.values = np.zeros(self.num_states)
         self._q_values = np.zeros((self.num_states, self.num_actions))
         self.planning_sweeps = 0
@@ -137,17 +141,34 @@ class ModelBasedAgent(ModelLearner):
             return np.zeros((self.num_states, self.num_actions), dtype=bool)
         return self.model.visits < self.config.known_threshold
 
-    def replan(self) -> int:
-        """Solve the estimated MDP, warm-started from the current values; return the sweeps."""
-        estimated = self.model.to_mdp(
+    def _estimate_of(self, model: TransitionCounts) -> EstimatedMDP:
+        """The estimated MDP of ``model`` under this agent's settings (R-max's included)."""
+        rmax = self.exploration == "rmax"
+        return EstimatedMDP(
+            model,
             self.gamma,
             smoothing=self.smoothing,
             default_reward=self.config.default_reward,
-            unknown=self.unknown_pairs(),
+            known_threshold=self.config.known_threshold if rmax else None,
             unknown_reward=self.max_reward,
         )
+
+    @property
+    def estimated_mdp(self) -> TabularMDP:
+        """The estimated MDP of the counts so far (T-hat, R-hat; R-max's optimistic pairs).
+
+        What the next re-plan solves: the MDP of ``model.to_mdp(gamma, ...)`` with this
+        agent's settings, kept up to date in place (rows of the pairs observed since the
+        last re-plan are rewritten), so read what you need before the agent steps on.
+        """
+        if self._estimate.counts is not self.model:  # the counts were replaced (a restore)
+            self._estimate = self._estimate_of(self.model)
+        return self._estimate.refresh()
+
+    def replan(self) -> int:
+        """Solve the estimated MDP, warm-started from the current values; return the sweeps."""
         tol = self.config.planning_tol
-        solution = value_iteration(estimated, tol=tol, initial_values=self.values)
+        solution = value_iteration(self.estimated_mdp, tol=tol, initial_values=self.values)
         self.values = np.array(solution.values)
         self._q_values = np.array(solution.q_values)
         self.planning_sweeps += solution.iterations

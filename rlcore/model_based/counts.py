@@ -31,47 +31,13 @@ import numpy as np
 import scipy.sparse as sp
 
 from rlcore.mdp import TabularMDP
+from rlcore.model_based.estimate import laplace_estimate
 from rlcore.validation import check_discrete, check_integer, check_number
 
 __all__ = ["DENSE_COUNT_LIMIT", "TransitionCounts", "laplace_estimate"]
 
 #: Largest S * A * S for which TransitionCounts also keeps the dense (S, A, S) count array.
 DENSE_COUNT_LIMIT = 1_000_000
-
-
-def laplace_estimate(counts: Any, *, smoothing: float = 1.0) -> np.ndarray:
-    """Return T-hat(s, a, s') = (#(s, a, s') + c) / (#(s, a) + c S), shape (S, A, S).
-
-    Laplace's rule of succession (c = ``smoothing`` = 1) as in section 13.3; other c >= 0
-    give the additive (Lidstone) estimate, c = 0 the maximum-likelihood one. A pair with no
-    data gets the uniform 1 / S for every c (the limit c -> 0 included).
-
-    Args:
-        counts: #(s, a, s'), shape (S, A, S), non-negative and finite.
-        smoothing: the pseudo-count c added to every outcome.
-
-    >>> counts = np.zeros((5, 1, 5))
-    >>> counts[0, 0] = [2, 3, 0, 0, 0]
-    >>> laplace_estimate(counts)[0, 0].round(3).tolist()
-    [0.3, 0.4, 0.1, 0.1, 0.1]
-
-    """
-    smoothing = check_number(smoothing, "smoothing", low=0.0)
-    array = np.asarray(counts, dtype=np.float64)
-    if array.ndim != 3 or array.shape[0] != array.shape[2] or 0 in array.shape:
-        raise ValueError(
-            f"counts must have shape (S, A, S) with S, A >= 1; got shape {array.shape}"
-        )
-    if not np.all(np.isfinite(array)) or not np.all(array >= 0):
-        index = tuple(int(i) for i in np.argwhere(~(np.isfinite(array) & (array >= 0)))[0])
-        raise ValueError(
-            f"counts[{index[0]}, {index[1]}, {index[2]}] = {array[index]} is not a count"
-        )
-    num_states = array.shape[2]
-    totals = array.sum(axis=2, keepdims=True)
-    estimate = (array + smoothing) / np.maximum(totals + smoothing * num_states, 1e-300)
-    estimate[np.broadcast_to(totals == 0, array.shape)] = 1.0 / num_states
-    return estimate
 
 
 class TransitionCounts:
@@ -103,6 +69,10 @@ class TransitionCounts:
         self._visits = np.zeros((self.num_states, self.num_actions), dtype=np.int64)
         self._reward_means = np.zeros((self.num_states, self.num_actions))
         self._terminal = np.zeros(self.num_states, dtype=bool)
+        # Which pairs changed when (for EstimatedMDP): the number of the latest observation
+        # of each pair (row s * A + a; 0 for none), and the observations so far.
+        self._observed_at = np.zeros(self.num_states * self.num_actions, dtype=np.int64)
+        self._observations = 0
         self._successors: dict[int, dict[int, int]] = {}
         self._predecessors: dict[int, set[int]] = {}
         # The nonzero counts as growing COO arrays in first-seen order, so that building
@@ -142,6 +112,8 @@ class TransitionCounts:
         self._reward_means[state, action] = mean + (reward - mean) / visits
         if terminated:
             self._terminal[next_state] = True
+        self._observations += 1
+        self._observed_at[row] = self._observations
 
     def _add_entry(self, row: int, next_state: int, count: int) -> None:
         """Append a new nonzero count, doubling the COO arrays when full."""
@@ -205,7 +177,28 @@ class TransitionCounts:
     @property
     def num_observations(self) -> int:
         """The number of transitions observed."""
-        return int(self._visits.sum())
+        return self._observations
+
+    @property
+    def num_pairs(self) -> int:
+        """S * A, the number of pairs (rows s * A + a)."""
+        return self.num_states * self.num_actions
+
+    def pairs_observed_since(self, count: int) -> np.ndarray:
+        """The pairs (rows s * A + a, sorted) observed after the first ``count`` observations.
+
+        After :meth:`from_arrays`, every visited pair counts as observed at the latest
+        observation (the order of the saved ones is not kept).
+        """
+        return np.flatnonzero(self._observed_at > count)
+
+    def visits_of(self, pairs: np.ndarray) -> np.ndarray:
+        """#(s, a) of the pairs ``pairs`` (rows s * A + a), int array."""
+        return self._visits.ravel()[pairs]
+
+    def reward_means_of(self, pairs: np.ndarray) -> np.ndarray:
+        """R-hat(s, a) of the pairs ``pairs`` (rows s * A + a; 0 where unvisited)."""
+        return self._reward_means.ravel()[pairs]
 
     def count_matrix(self) -> sp.csr_matrix:
         """#(s, a, s') as a sparse (S * A, S) matrix with row s * A + a."""
@@ -392,4 +385,6 @@ class TransitionCounts:
                 counts._dense_counts[state, action, next_state] = value
         counts._reward_means[:] = arrays["reward_means"]
         counts._terminal[:] = arrays["terminal"].astype(bool)
+        counts._observations = int(counts._visits.sum())
+        counts._observed_at[counts._visits.ravel() > 0] = counts._observations
         return counts

@@ -27,6 +27,7 @@ from rlcore.saving import SavedFile, load_file, save_file
 from rlcore.seeding import generator_from_state, generator_state
 from rlcore.tabular.config import TabularConfig
 from rlcore.tabular.loop import LoopLearner
+from rlcore.tabular.simulator import STEP_COUNTERS
 from rlcore.tabular.streams import UniformStream
 
 __all__ = ["SavedLearner", "load_learner", "save_learner"]
@@ -46,8 +47,6 @@ def _env_snapshot(learner: SavedLearner) -> dict[str, Any] | None:
     progress = learner.progress
     if not progress.env_seeded:
         return None
-    if learner.simulator is not None:
-        return learner.simulator.snapshot()
     return {
         "rng": generator_state(learner.env.unwrapped.np_random),
         "state": progress.observation,
@@ -147,21 +146,9 @@ def _restore_episode(learner: SavedLearner, saved: SavedFile) -> None:
         return
     _count(snapshot["state"] if snapshot["state"] is not None else 0, "state", learner.num_states)
     in_episode = progress.observation is not None
-    if learner.simulator is not None:
-        learner.simulator.restore(snapshot, in_episode)
-        return
     if in_episode and not _place(learner.env, int(snapshot["state"]), int(snapshot["elapsed"])):
         progress.observation = None  # this env cannot be put back mid-episode: start anew
     learner.env.unwrapped.np_random = generator_from_state(snapshot["rng"])
-
-
-#: The attribute in which each kind of env layer counts the steps into its episode. Neither
-#: offers a public way to set it, which resuming in the middle of an episode must do; this
-#: table is the one place that names them.
-_STEP_COUNTERS: tuple[tuple[type, str], ...] = (
-    (gym.wrappers.TimeLimit, "_elapsed_steps"),
-    (TabularEnv, "_elapsed"),
-)
 
 
 def _place(env: gym.Env[Any, Any], state: int, elapsed: int) -> bool:
@@ -176,7 +163,7 @@ def _place(env: gym.Env[Any, Any], state: int, elapsed: int) -> bool:
         return False
     layer: Any = env
     while layer is not None:
-        for kind, counter in _STEP_COUNTERS:
+        for kind, counter in STEP_COUNTERS:  # the one table naming them
             if isinstance(layer, kind):
                 setattr(layer, counter, elapsed)
         layer = layer.env if isinstance(layer, gym.Wrapper) else None

@@ -72,7 +72,7 @@ class TabularConfig:
     q_init: float = 0.0
     """The initial Q-value of every pair (0 as in the chapter; large values are optimistic)."""
     fast: bool = True
-    """Sample an rlcore TabularEnv's model directly (same trajectory as env.step, faster)."""
+    """Run ``learn`` in the compiled kernel where it can (bit for bit the ``env.step`` loop)."""
 
     def __post_init__(self) -> None:
         for name, high in (("learning_rate", 1.0), ("epsilon", 1.0), ("temperature", math.inf)):

@@ -33,7 +33,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
-from rlcore.budget import Budget, StoppingRules, StopReason
+from rlcore.budget import Budget, GreedyLog, StoppingRules, StopReason
 from rlcore.configuration import build_config, config_from_dict
 from rlcore.exploration import Exploration, choose, strategy_probabilities
 from rlcore.mdp import greedy_policy
@@ -41,8 +41,8 @@ from rlcore.schedules import Schedule
 from rlcore.seeding import spawn_seeds
 from rlcore.tabular.checkpoint import load_learner, save_learner
 from rlcore.tabular.config import TabularConfig, exploration_settings
-from rlcore.tabular.loop import EpisodeProgress, run_loop
-from rlcore.tabular.simulator import TabularSimulator, fast_path_env
+from rlcore.tabular.loop import EpisodeProgress, Path, kernel_binding, run_loop
+from rlcore.tabular.simulator import KernelEnv
 from rlcore.tabular.streams import UniformStream
 from rlcore.tabular.updates import expected_value, td_update
 from rlcore.validation import check_discrete, check_discrete_spaces, check_seed
@@ -89,8 +89,13 @@ class TabularLearner:
             ``episode_lengths`` their lengths).
         progress: the episode in progress (:class:`~rlcore.tabular.loop.EpisodeProgress`).
         explore_stream: the uniforms exploration draws from.
-        simulator: the fast path's sampler of a TabularEnv, or None.
-        last_stop: why the last ``learn`` returned.
+        kernel_env: the env as the compiled kernel steps it
+            (:class:`~rlcore.tabular.simulator.KernelEnv`), or None (see :attr:`fast_path`).
+        reference_reason: why ``learn`` takes the reference path (None when it need not).
+        last_stop: why the last ``learn`` returned; ``last_path``: the path it took,
+            ``"kernel"`` or ``"reference"`` (None before the first).
+        greedy_log: the greedy policy's changes (a :class:`~rlcore.budget.GreedyLog`) while
+            ``learn``'s callback asks for them (``callback.greedy_changes``), else None.
 
     """
 
@@ -119,9 +124,12 @@ class TabularLearner:
         self.episode_returns: list[float] = []
         self.episode_lengths: list[int] = []
         self.last_stop: StopReason | None = None
+        self.last_path: Path | None = None
         self.progress = EpisodeProgress()
-        base = fast_path_env(env) if self._config.fast else None
-        self.simulator = TabularSimulator(base) if base is not None else None
+        binding = kernel_binding(env, self._config)
+        self.kernel_env: KernelEnv | None = None if isinstance(binding, str) else binding
+        self.reference_reason: str | None = binding if isinstance(binding, str) else None
+        self.greedy_log: GreedyLog | None = None
 
     # -- the configuration, read-only -----------------------------------------------------
     @property
@@ -156,8 +164,12 @@ class TabularLearner:
 
     @property
     def fast_path(self) -> bool:
-        """Whether ``learn`` samples the TabularEnv's model directly."""
-        return self.simulator is not None
+        """Whether ``learn`` runs in the compiled kernel (else :attr:`reference_reason` says why).
+
+        Bit for bit the same learner either way. A call whose callback is due at every step
+        still takes the reference path; :attr:`last_path` says which path a call took.
+        """
+        return self.kernel_env is not None
 
     # -- acting -------------------------------------------------------------------------
     def act(self, state: Any) -> int:
@@ -233,8 +245,12 @@ class TabularLearner:
         ``num_timesteps`` to a multiple of ``callback.every``, and at the end of every
         episode that brings ``len(episode_returns)`` to a multiple of
         ``callback.every_episodes`` (:class:`rlcore.budget.CallbackPoints`; with neither
-        attribute, every step); returning False stops learning. ``progress`` shows a
-        progress bar. Why it stopped is in :attr:`last_stop`.
+        attribute, every step); returning False stops learning. While ``callback.greedy_changes``
+        is True, every change of the greedy policy is logged in :attr:`greedy_log`, on either
+        path, so the callback can judge the policy at the exact step it changed (the learn
+        contract of :mod:`rlcore.budget`). ``progress`` shows a
+        progress bar. Why it stopped is in :attr:`last_stop`, the path it took (the compiled
+        kernel or the reference loop, the same learner either way) in :attr:`last_path`.
         """
         budget = Budget.of(total_steps, episodes, required=False)
         rules = config_from_dict(
@@ -242,7 +258,7 @@ class TabularLearner:
             {"total_steps": budget.total_steps, "episodes": budget.episodes, **stopping},
             owner="learn",
         )
-        self.last_stop = run_loop(self, rules, callback, progress)
+        self.last_stop, self.last_path = run_loop(self, rules, callback, progress)
         return self
 
     # -- saving -------------------------------------------------------------------------

@@ -1,6 +1,8 @@
+import sys
+
 from click.testing import CliRunner
 
-from rlcore.cli.bench import bench, benchmark_folder
+from rlcore.cli.bench import bench, benchmark_folder, missing_modules
 
 
 def test_bench_lists_the_benchmarks_of_the_checkout():
@@ -14,3 +16,38 @@ def test_unknown_benchmark_is_refused_with_the_known_names():
     result = CliRunner().invoke(bench, ["nope"])
     assert result.exit_code == 2
     assert "unknown benchmark 'nope'" in result.output and "value-iteration" in result.output
+
+
+def test_missing_peer_library_is_one_line_naming_the_extra(monkeypatch):
+    import subprocess
+
+    from rlcore.cli import main
+
+    monkeypatch.setitem(sys.modules, "threadpoolctl", None)  # as if not installed
+    monkeypatch.setattr(subprocess, "run", _must_not_run)
+    result = CliRunner().invoke(main, ["bench", "value-iteration"])
+    assert result.exit_code == 1
+    lines = result.output.strip().splitlines()
+    assert lines == [
+        "Error: benchmark value-iteration needs threadpoolctl (not installed): "
+        "pip install -c constraints.txt -e '.[bench]'"
+    ]
+    assert "Traceback" not in result.output
+
+
+def test_missing_modules_reads_top_level_imports_only(tmp_path):
+    (tmp_path / "helpers.py").write_text("")
+    script = tmp_path / "bench_demo.py"
+    script.write_text(
+        "import os, no_such_module_a\n"
+        "from no_such_package_b.sub import thing\n"
+        "import helpers\n"
+        "from numpy import ones\n"
+        "try:\n    import no_such_optional\nexcept ImportError:\n    pass\n"
+        "def later():\n    import no_such_lazy\n"
+    )
+    assert missing_modules(script) == ["no_such_module_a", "no_such_package_b"]
+
+
+def _must_not_run(*arguments, **options):
+    raise AssertionError("the benchmark must not start when a module is missing")

@@ -33,3 +33,13 @@ def test_solve_errors_are_clear():
     assert run("solve", "FrozenLake-v1", "--gamma", "2").exit_code == 2
     result = run("solve", "rlcore/GridWorld-v0", "--env-kwarg", "slip")
     assert "expected KEY=VALUE" in result.output
+
+
+def test_solve_shows_progress_on_stderr_for_long_solves(monkeypatch):
+    from rlcore.mdp import sweeps
+
+    monkeypatch.setattr(sweeps, "PROGRESS_DELAY", 0.0)  # as if the solve took over a second
+    result = CliRunner().invoke(main, ["solve", "FrozenLake-v1"], catch_exceptions=False)
+    assert result.exit_code == 0
+    assert "value iteration" in result.stderr and "sweep" in result.stderr
+    assert "V*(s0) = 0.542" in result.stdout and "value iteration" not in result.stdout

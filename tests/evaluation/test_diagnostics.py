@@ -26,10 +26,11 @@ def test_first_epsilon_optimal_step_on_the_hallway() -> None:
     diagnostics = ExactDiagnostics(HallwayEnv(), every=10, epsilon=1e-9)
     agent = QLearning(HallwayEnv(), learning_rate=1.0, gamma=0.9, epsilon=0.5, seed=0)
     agent.learn(300, callback=diagnostics)
-    first = diagnostics.first_epsilon_optimal_step
-    assert first is not None and first % 10 == 0
-    index = diagnostics.history[STEPS].index(first)
-    assert diagnostics.history[GAP][index] <= 1e-9 < diagnostics.history[GAP][index - 1]
+    first = diagnostics.first_epsilon_optimal_step  # exact: between two records
+    assert first is not None
+    steps, gaps = diagnostics.history[STEPS], diagnostics.history[GAP]
+    index = steps.index(-(-first // 10) * 10)  # the first record at or after it
+    assert gaps[index] <= 1e-9 < gaps[index - 1]
 
 
 def test_compares_at_the_learners_gamma() -> None:

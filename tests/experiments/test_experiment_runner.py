@@ -163,8 +163,8 @@ name = "q-learning"
 [[grid]]
 name = "slow"
 env = { id = "FrozenLake-v1" }
-budget = { steps = 15000 }
-measure = { eval_every = 200, eval_episodes = 10 }
+budget = { steps = 60000 }
+measure = { eval_every = 100, eval_episodes = 10 }
 [[grid.learner]]
 name = "q-learning"
 """
@@ -228,8 +228,8 @@ def test_a_sigkilled_worker_is_marked_failed_and_redone(tmp_path):
     assert after == results(reference)  # the redone runs equal runs never killed
 
 
-INTERRUPTED = KILLED.replace("steps = 15000", "steps = 60000").replace(
-    "eval_every = 200", "eval_every = 1000"
+INTERRUPTED = KILLED.replace("steps = 60000", "steps = 120000").replace(
+    "eval_every = 100", "eval_every = 200"
 )
 
 INTERRUPTED_RUNNER = """

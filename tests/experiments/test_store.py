@@ -7,6 +7,7 @@ import importlib.util
 import json
 import sqlite3
 
+import numpy as np
 import pytest
 
 from rlcore.experiments.store import (
@@ -28,9 +29,9 @@ def test_wal_mode_tables_and_versions(tmp_path):
     store, experiment, ids = _store(tmp_path)
     assert store.connection.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
     tables = {row[0] for row in store.connection.execute("SELECT name FROM sqlite_master")}
-    assert {"rlcore_store", "experiments", "runs", "metrics", "staged_metrics"} <= tables
+    assert {"rlcore_store", "experiments", "runs", "metrics", "series", "staged_metrics"} <= tables
     marker = store.connection.execute("SELECT format, version FROM rlcore_store").fetchall()
-    assert marker == [("rlcore-results", 1)]
+    assert marker == [("rlcore-results", 2)]
     assert store.add_experiment("demo", "other") == experiment  # the same experiment again
     with store.writer(ids["r/0"]) as writer:
         writer.log("x", 1.0, step=1)
@@ -152,3 +153,67 @@ def test_tensorboard_export_says_what_is_missing(tmp_path, monkeypatch):
     store, _, _ = _store(tmp_path)
     with pytest.raises(RuntimeError, match="pip install tensorboard"):
         export_tensorboard(store, tmp_path / "tb")
+
+
+def test_series_are_read_as_rows_after_the_rows_of_their_name(tmp_path):
+    store, _, ids = _store(tmp_path)
+    with store.writer(ids["r/0"]) as writer:
+        writer.log("x", 1.5, step=0, episode=0)
+        writer.log_series("x", [3, 7], [1, 2], [2.5, -1.0])
+        writer.log_series("y", np.array([4]), np.array([0]), np.array([9.0]))
+        with pytest.raises(ValueError, match=r"series 'z'.*one length"):
+            writer.log_series("z", [1, 2], [0], [1.0, 2.0])
+    assert store.metric_rows(ids["r/0"], "x") == [(0, 0, 1.5), (3, 1, 2.5), (7, 2, -1.0)]
+    assert store.metric_rows(ids["r/0"], "y") == [(4, 0, 9.0)]
+    assert store.metric_names(ids["r/0"]) == ["x", "y"]
+    steps, _, values = store.series(ids["r/0"], "x")[0]
+    assert steps.dtype == np.int64 and values.dtype == np.float64
+    store.export_csv(tmp_path / "csv")
+    with open(tmp_path / "csv" / "metrics.csv", encoding="utf-8") as handle:
+        rows = list(csv.reader(handle))[1:]
+    assert [row[1:] for row in rows] == [["0", "0", "x", "1.5"], ["3", "1", "x", "2.5"],
+                                         ["7", "2", "x", "-1.0"], ["4", "0", "y", "9.0"]]
+
+
+def test_a_failed_or_redone_run_keeps_no_series(tmp_path):
+    store, _, ids = _store(tmp_path)
+    run = ids["r/0"]
+    with pytest.raises(RuntimeError), store.writer(run) as writer:
+        writer.log_series("x", [1], [0], [1.0])
+        raise RuntimeError("boom")
+    assert store.metric_names(run) == [] and store.status(run) == "failed"
+    with store.writer(run) as writer:
+        writer.log_series("x", [1], [0], [1.0])
+    store.reset_run(run)
+    assert store.metric_names(run) == []
+
+
+def test_many_attempts_start_and_finish_in_one_transaction_each(tmp_path):
+    store, _, ids = _store(tmp_path, runs=3)
+    attempts = store.reset_runs(ids.values())
+    pairs = [(ids[f"r/{i}"], attempts[ids[f"r/{i}"]]) for i in range(3)]
+    pairs[2] = (pairs[2][0], pairs[2][1] + 5)  # not this run's attempt
+    assert store.start_runs(pairs) == [True, True, False]
+    finished = [(run, attempt, [(run, 1, None, "x", float(run))], 0.1, {"k": run},
+                 [("y", [1], [0], [2.0])]) for run, attempt in pairs]  # fmt: skip
+    finished[1] = (finished[1][0], finished[1][1] - 1, *finished[1][2:])  # stale by now
+    assert store.finish_attempts(finished[:2]) == [True, False]
+    statuses = {run["key"]: run["status"] for run in store.runs()}
+    assert statuses == {"r/0": "finished", "r/1": "running", "r/2": "pending"}
+    assert store.metric_rows(ids["r/0"], "y") == [(1, 0, 2.0)]
+    assert store.metric_names(ids["r/1"]) == []
+
+
+def test_a_format_1_store_is_upgraded_in_place(tmp_path):
+    store, experiment, ids = _store(tmp_path)
+    with store.writer(ids["r/0"]) as writer:
+        writer.log("x", 1.0, step=1)
+    store.connection.executescript(
+        "DROP TABLE series; UPDATE rlcore_store SET version = 1;"
+    )  # what rlcore 0.2.0 wrote
+    store.close()
+    with ResultsStore(tmp_path / "results.sqlite") as reopened:
+        marker = reopened.connection.execute("SELECT version FROM rlcore_store").fetchone()
+        assert marker == (2,)
+        assert reopened.metric_rows(ids["r/0"], "x") == [(1, None, 1.0)]
+        assert reopened.statuses(experiment) == {"r/0": "finished"}

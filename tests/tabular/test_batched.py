@@ -36,6 +36,27 @@ def test_each_seed_is_bit_identical_to_its_single_run(cls: type, kwargs: dict) -
         assert result.episode_lengths[index].tolist() == single.episode_lengths
 
 
+@pytest.mark.parametrize("cls", [QLearning, Sarsa])
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: gym.make("FrozenLake-v1", map_name="8x8"),
+        lambda: gym.make("FrozenLake-v1", is_slippery=False, max_episode_steps=30),
+        lambda: gym.make("CliffWalking-v1"),
+        lambda: gym.make("Taxi-v4"),
+    ],
+)
+def test_toy_text_seeds_are_bit_identical_to_their_single_runs(cls: type, make) -> None:
+    seeds = [3, 8]
+    result = run_batched(make(), seeds=seeds, total_steps=2500, learner=cls, epsilon=0.3)
+    for index, seed in enumerate(seeds):
+        single = cls(make(), seed=seed, epsilon=0.3, fast=False).learn(2500)
+        assert np.array_equal(result.q_values[index], single.q_values)
+        assert np.array_equal(result.visits[index], single.visits)
+        assert result.episode_returns[index].tolist() == single.episode_returns
+        assert result.episode_lengths[index].tolist() == single.episode_lengths
+
+
 def test_one_seed_on_the_hallway_equals_the_single_run() -> None:
     kwargs = {"learning_rate": 1.0, "gamma": 0.9, "epsilon": 0.5}
     result = run_batched(HallwayEnv(), seeds=[42], total_steps=500, **kwargs)
@@ -68,8 +89,9 @@ def test_bad_arguments() -> None:
         run_batched(HallwayEnv(), seeds=2, total_steps=10, learner="dqn")
     with pytest.raises(ValueError, match="epsilon-greedy and greedy"):
         run_batched(HallwayEnv(), seeds=2, total_steps=10, exploration=Softmax(1.0))
-    with pytest.raises(ValueError, match="TabularMDP or an rlcore TabularEnv"):
-        run_batched(gym.make("FrozenLake-v1"), seeds=2, total_steps=10)
+    with pytest.raises(ValueError, match="wrapped in TransformReward"):
+        wrapped = gym.wrappers.TransformReward(gym.make("FrozenLake-v1"), lambda r: 2 * r)
+        run_batched(wrapped, seeds=2, total_steps=10)
     with pytest.raises(ValueError, match="seeds"):
         run_batched(HallwayEnv(), seeds=0, total_steps=10)
     with pytest.raises(ValueError, match=r"learning_rate must stay in \[0, 1\]"):

@@ -91,7 +91,8 @@ def test_fast_path_equals_env_step(cls: type) -> None:
 
 def test_made_rlcore_env_takes_the_fast_path() -> None:
     assert QLearning(gym.make("rlcore/Hallway-v0")).fast_path
-    assert not QLearning(gym.make("FrozenLake-v1")).fast_path
+    assert QLearning(gym.make("FrozenLake-v1")).fast_path
+    assert QLearning(gym.make("Taxi-v4", render_mode="ansi")).fast_path  # renders on demand
 
 
 def test_learn_in_pieces_equals_one_call() -> None:

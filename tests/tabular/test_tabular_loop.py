@@ -48,7 +48,7 @@ def test_two_calls_equal_one_call_split_mid_episode(
     pieces = cls(make(), fast=fast, **SETTINGS).learn(1003)
     assert pieces.progress.observation is not None  # stopped in the middle of an episode
     pieces.learn(1497)
-    assert whole.fast_path == pieces.fast_path == (fast and env_name == "TabularEnv")
+    assert whole.fast_path == pieces.fast_path == fast
     assert_same_learner(whole, pieces, tmp_path)
     assert whole.episode_returns == pieces.episode_returns
     assert whole.episode_lengths == pieces.episode_lengths
