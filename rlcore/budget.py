@@ -192,8 +192,14 @@ class GreedyLog:
 
     def take(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(steps, states, actions) of the changes since the last ``take``, as int64 arrays."""
+        changes = self.peek()
+        self._parts, self._count = [], 0
+        return changes
+
+    def peek(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What :meth:`take` would return, leaving the changes in the log."""
         self._flush()
-        parts, self._parts, self._count = self._parts, [], 0
+        parts = self._parts
         if not parts:
             empty = np.zeros(0, dtype=np.int64)
             return empty, empty.copy(), empty.copy()

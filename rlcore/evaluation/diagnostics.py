@@ -51,6 +51,7 @@ learner's own ``gamma`` attribute (the problem it is solving), else at the MDP's
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -213,6 +214,32 @@ class ExactDiagnostics:
             self.first_epsilon_optimal_step = step
         self.greedy_changes = self.first_epsilon_optimal_step is None
         return True
+
+    def prepare(self, pairs: Sequence[tuple[ExactDiagnostics, Any]]) -> None:
+        """Evaluate at once the policies that the next call of each pair will evaluate.
+
+        ``pairs``: (diagnostics, learner), each diagnostics made by :meth:`fresh` of this one
+        (they share its known policy values). Their calls then find the values known, and
+        return what they would have returned: the values are the same bit for bit however
+        many policies are evaluated together. The experiment runner calls it for the seeds
+        of a batch at each measurement.
+        """
+        policies: list[np.ndarray] = []
+        reference = None
+        for diagnostics, learner in pairs:
+            if diagnostics._values is not self._values:
+                continue  # not sharing the values: its call evaluates its own
+            reference = diagnostics.reference(learner)
+            policies.append(np.asarray(_greedy_policy(learner), dtype=np.int64)[None])
+            log = getattr(learner, "greedy_log", None)
+            if isinstance(log, GreedyLog) and diagnostics.first_epsilon_optimal_step is None:
+                _, states, actions = log.peek()
+                own = log is diagnostics._log and diagnostics._policy is not None
+                base = diagnostics._policy if own else log.initial
+                if states.size and base is not None:
+                    policies.append(GreedyLog.policies_after(base, states, actions))
+        if reference is not None:
+            self._policy_values(reference, np.unique(np.concatenate(policies), axis=0))
 
     def _changes(self, learner: Any, reference: ExactReference) -> int | None:
         """Take the learner's greedy changes; the step of the first epsilon-optimal one."""

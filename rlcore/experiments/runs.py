@@ -169,7 +169,7 @@ class _Measurements:
         eval_seed: int,
         like: _Measurements | None = None,
     ) -> None:
-        self.spec, self.writer, self.eval_seed = spec, writer, eval_seed
+        self.spec, self.writer, self.eval_seed, self.env = spec, writer, eval_seed, env
         self.eval_env: Any
         self.model: TabularMDP | None
         self.diagnostics: ExactDiagnostics | None
@@ -258,9 +258,7 @@ class _Measurements:
             else np.full(self.model.num_states, np.nan)
         )
         return {
-            **_grid_result(
-                self.eval_env or make_environment(self.spec.env), self.model, values, policy
-            ),
+            **_grid_result(self.eval_env or self.env, self.model, values, policy),
             "optimal_values": reference.solution.values.tolist(),
             "optimal_policy": reference.solution.policy.tolist(),
             "first_epsilon_optimal_step": self.diagnostics.first_epsilon_optimal_step,
@@ -404,8 +402,13 @@ def _learn_batch(
     points = list(range(0, amount + 1, every))
     if points[-1] != amount:  # the end, between two points
         points.append(amount)
+    shared = measurements[0].diagnostics
     for target in points:
         batch.advance(target)
+        if shared is not None:  # every seed's policies evaluated in one go, then looked up
+            shared.prepare([(m.diagnostics, view) for m, view in zip(measurements, batch.views,
+                                                                     strict=True)
+                            if m.diagnostics is not None])  # fmt: skip
         for measured, view in zip(measurements, batch.views, strict=True):
             measured.measure(view, measured.episodes(view))
             if measured.diagnostics is not None and not measured.diagnostics.greedy_changes:

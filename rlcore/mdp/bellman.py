@@ -8,6 +8,7 @@ product: one pass over T, through BLAS for dense MDPs and a CSR product for spar
 from __future__ import annotations
 
 import itertools
+import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
@@ -15,7 +16,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from rlcore.mdp.csr import bellman_sweep, gauss_seidel_sweep
+from rlcore.mdp.csr import csr_rows_add, gauss_seidel_sweep
 from rlcore.mdp.model import TabularMDP
 
 #: Dense T with at most this many entries is copied with gamma folded in.
@@ -37,10 +38,10 @@ __all__ = [
 class BellmanOperator:
     """Q = R + gamma T V for one MDP, with storage reused across sweeps.
 
-    Dense T is used as it is (no copy) through BLAS; sparse T as CSR, swept by the compiled
-    kernels of :mod:`rlcore.mdp.csr` (Q rows, max over actions, difference and bounds in
-    one pass). Terminal states are worth 0: :meth:`backup` writes 0 there, so they never
-    feed a bootstrap.
+    Dense T is used as it is (no copy) through BLAS; sparse T as CSR, through the compiled
+    product of :mod:`rlcore.mdp.csr` (one pass over the nonzeros, into the Q rows, then
+    NumPy's max over actions, difference and bounds), and its Gauss-Seidel kernel. Terminal
+    states are worth 0: :meth:`backup` writes 0 there, so they never feed a bootstrap.
 
     Args:
         mdp: the MDP.
@@ -83,7 +84,11 @@ class BellmanOperator:
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise ValueError(f"threads must be a positive integer; got {threads!r}")
         self._blocks = _state_blocks(self.matrix.indptr, threads, self.num_actions)
-        self._scratch = np.empty(self.num_states, dtype=dtype)
+        self._difference = np.empty(self.num_states, dtype=dtype)
+        self._block_terminal = [
+            self.terminal[(self.terminal >= first) & (self.terminal < last)]
+            for first, last in self._blocks
+        ]
         if len(self._blocks) > 1:
             self._pool = ThreadPoolExecutor(len(self._blocks))
 
@@ -91,20 +96,43 @@ class BellmanOperator:
         if getattr(self, "_pool", None) is not None:
             self._pool.shutdown(wait=False)  # type: ignore[union-attr]
 
-    def _sparse_sweep(self, values: np.ndarray, out: np.ndarray) -> tuple[float, float]:
-        """Q rows into the Q storage, max_a Q into ``out``; bounds of ``out - values``."""
+    def _sparse_sweep(
+        self, values: np.ndarray, out: np.ndarray | None, bounds: bool = True
+    ) -> tuple[float, float]:
+        """Q rows into the Q storage, max_a Q into ``out``; bounds of ``out - values``.
+
+        ``out`` None: the Q rows only; ``bounds`` False: no bounds ((nan, nan) returned).
+
+        Per block of states: R + (gamma T) V by the compiled product, then NumPy's
+        elementwise max over actions, terminal states set to 0, the difference and its
+        bounds (csr.py says why not fused).
+        """
         vector = values.astype(self.dtype, copy=False)
+        num_actions = self.num_actions
 
-        def work(block: tuple[int, int]) -> tuple[float, float]:
-            return bellman_sweep(
-                self.matrix, self.rewards, self._terminal_mask, vector, out, self._q, block
-            )
+        def work(index: int) -> tuple[float, float]:
+            first, last = self._blocks[index]
+            rows = self._q[first * num_actions : last * num_actions]
+            np.copyto(rows, self.rewards[first * num_actions : last * num_actions])
+            csr_rows_add(self.matrix, vector, rows, first * num_actions)
+            if out is None:
+                return math.nan, math.nan
+            block_out = out[first:last]
+            max_over_actions(rows.reshape(-1, num_actions), block_out)
+            terminal = self._block_terminal[index]
+            if terminal.size:
+                out[terminal] = 0.0
+            if not bounds:
+                return math.nan, math.nan
+            change = self._difference[first:last]
+            np.subtract(block_out, vector[first:last], out=change)
+            return float(change.min()), float(change.max())
 
-        if self._pool is None:
-            bounds = [work(block) for block in self._blocks]
-        else:
-            bounds = list(self._pool.map(work, self._blocks))
-        return min(bound[0] for bound in bounds), max(bound[1] for bound in bounds)
+        indices = range(len(self._blocks))
+        found = [work(i) for i in indices] if self._pool is None else list(
+            self._pool.map(work, indices)
+        )
+        return min(low for low, _ in found), max(high for _, high in found)
 
     @property
     def nbytes(self) -> int:
@@ -117,7 +145,7 @@ class BellmanOperator:
     def q_values(self, values: np.ndarray) -> np.ndarray:
         """Q of shape (S, A) for V, which must be 0 on terminal states (reused storage)."""
         if self.sparse:
-            self._sparse_sweep(values, self._scratch)
+            self._sparse_sweep(values, None)
         else:
             np.dot(self.matrix, values, out=self._q)
             if self._scale != 1.0:
@@ -128,7 +156,7 @@ class BellmanOperator:
     def backup(self, values: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Write max_a Q(s, a) into ``out`` (0 on terminal states) and return Q (S, A)."""
         if self.sparse:
-            self._sparse_sweep(values, out)
+            self._sparse_sweep(values, out, bounds=False)
             return self._q.reshape(self.num_states, self.num_actions)
         q_values = self.q_values(values)
         max_over_actions(q_values, out)
@@ -144,7 +172,7 @@ class BellmanOperator:
         Writes max_a Q(s, a) into ``out`` (0 on terminal states) and, for dense T,
         ``out - values`` into ``difference``; returns (Q (S, A), min difference, max
         difference). For sparse T each thread does all of this for its own block of
-        states, in one pass (``difference`` is not written).
+        states (``difference`` is not written).
         """
         if self.sparse:
             low, high = self._sparse_sweep(values, out)

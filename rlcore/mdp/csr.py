@@ -1,11 +1,13 @@
 """The sparse Bellman kernels over a CSR T of shape (S * A, S), compiled by Numba.
 
-- :func:`csr_matvec_add`: ``out += A x``. ``A @ x`` would allocate the product and then
-  need a second pass to add the rewards; this kernel accumulates into ``out`` (which holds
-  R) in one pass over the nonzeros, in the same order as SciPy's own CSR product (row by
-  row, each row's sum started from ``out[i]``).
-- :func:`bellman_sweep`: one synchronous sweep over a block of states, fused: the Q rows
-  R + (gamma T) V, their max over actions, the difference to V and its bounds, in one pass.
+- :func:`csr_matvec_add`: ``out += A x`` (:func:`csr_rows_add`: a run of A's rows).
+  ``A @ x`` would allocate the product and then need a second pass to add the rewards; this kernel
+  accumulates into ``out`` (which holds R) in one pass over the nonzeros, in the same order
+  as SciPy's own CSR product (row by row, each row's sum started from ``out[i]``). A
+  synchronous sweep (:class:`rlcore.mdp.bellman.BellmanOperator`) is this product followed
+  by NumPy's elementwise max over actions, difference and bounds (measured faster than the
+  same fused into the loop over rows, whose reductions keep the compiler from vectorising:
+  1.8x on a 10^4-state forest).
 - :func:`gauss_seidel_sweep`: one Gauss-Seidel sweep, in increasing or decreasing state
   order, fused with the synchronous Bellman residual of the values it starts from.
 
@@ -29,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["bellman_sweep", "csr_matvec_add", "gauss_seidel_sweep"]
+__all__ = ["csr_matvec_add", "csr_rows_add", "gauss_seidel_sweep"]
 
 _KERNELS: dict[str, Callable[..., Any]] = {}
 
@@ -42,51 +44,25 @@ def _compiled(name: str) -> Callable[..., Any]:
         jit = numba.njit(cache=True, nogil=True)
         _KERNELS.update(
             matvec_add=jit(_matvec_add),
-            bellman=jit(_bellman_rows),
             gauss_seidel=jit(_gauss_seidel_rows),
         )
     return _KERNELS[name]
 
 
 def _matvec_add(
-    indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, x: np.ndarray, out: np.ndarray
-) -> None:  # pragma: no cover - compiled
-    for row in range(out.shape[0]):
-        total = out[row]
-        for position in range(indptr[row], indptr[row + 1]):
-            total += data[position] * x[indices[position]]
-        out[row] = total
-
-
-def _bellman_rows(
     indptr: np.ndarray,
     indices: np.ndarray,
     data: np.ndarray,
-    rewards: np.ndarray,
-    terminal: np.ndarray,
-    values: np.ndarray,
+    x: np.ndarray,
     out: np.ndarray,
-    q_values: np.ndarray,
-    num_actions: int,
-    first: int,
-    last: int,
-) -> tuple[float, float]:  # pragma: no cover - compiled
-    """States first..last: Q rows, out = max_a Q (0 if terminal), bounds of out - values."""
-    low, high = np.inf, -np.inf
-    for state in range(first, last):
-        best = -np.inf
-        for row in range(state * num_actions, (state + 1) * num_actions):
-            total = rewards[row]
-            for position in range(indptr[row], indptr[row + 1]):
-                total += data[position] * values[indices[position]]
-            q_values[row] = total
-            best = max(best, total)
-        if terminal[state]:
-            best = 0.0
-        out[state] = best
-        change = best - values[state]
-        low, high = min(low, change), max(high, change)
-    return low, high
+    first_row: int,
+) -> None:  # pragma: no cover - compiled
+    for index in range(out.shape[0]):
+        row = first_row + index
+        total = out[index]
+        for position in range(indptr[row], indptr[row + 1]):
+            total += data[position] * x[indices[position]]
+        out[index] = total
 
 
 def _gauss_seidel_rows(
@@ -105,7 +81,8 @@ def _gauss_seidel_rows(
     A successor already updated in this sweep is read from ``new``, any other from ``old``;
     a row's self-transition is solved for (q = (R + gamma sum_(s' != s) T V) / (1 - gamma
     T(s, a, s))). The synchronous backup of ``old`` is summed beside it, in the order of
-    :func:`_bellman_rows`, so its bounds equal those of a synchronous sweep bit for bit.
+    :func:`csr_matvec_add` (from R, then the row's nonzeros in order), so its bounds equal
+    those of a synchronous sweep bit for bit.
     """
     num_states = old.shape[0]
     low, high = np.inf, -np.inf
@@ -149,7 +126,18 @@ def csr_matvec_add(matrix: Any, x: np.ndarray, out: np.ndarray) -> None:
     """``out += matrix @ x`` in place, for a scipy CSR ``matrix`` with ``out.shape[0]`` rows."""
     if matrix.shape[0] != out.shape[0] or matrix.shape[1] != x.shape[0]:
         raise ValueError(f"shapes {matrix.shape}, {x.shape} and {out.shape} do not fit")
-    _compiled("matvec_add")(*_csr(matrix), x, out)
+    _compiled("matvec_add")(*_csr(matrix), x, out, 0)
+
+
+def csr_rows_add(matrix: Any, x: np.ndarray, out: np.ndarray, first_row: int) -> None:
+    """``out += matrix[first_row : first_row + len(out)] @ x`` in place (a block of rows)."""
+    if first_row < 0 or first_row + out.shape[0] > matrix.shape[0] or (
+        matrix.shape[1] != x.shape[0]
+    ):
+        raise ValueError(
+            f"shapes {matrix.shape}, {x.shape} and {out.shape} from row {first_row} do not fit"
+        )
+    _compiled("matvec_add")(*_csr(matrix), x, out, first_row)
 
 
 def _check_sweep(matrix: Any, rewards: np.ndarray, terminal: np.ndarray, *vectors: Any) -> int:
@@ -169,38 +157,6 @@ def _check_sweep(matrix: Any, rewards: np.ndarray, terminal: np.ndarray, *vector
     return int(matrix.shape[0] // num_states)
 
 
-def bellman_sweep(
-    matrix: Any,
-    rewards: np.ndarray,
-    terminal: np.ndarray,
-    values: np.ndarray,
-    out: np.ndarray,
-    q_values: np.ndarray,
-    states: tuple[int, int] | None = None,
-) -> tuple[float, float]:
-    """One synchronous Bellman sweep over the states ``first..last - 1`` (default: all).
-
-    Writes Q(s, a) = R(s, a) + sum_s' matrix[s * A + a, s'] V(s') into ``q_values`` (S * A,),
-    max_a Q(s, a) into ``out`` (0 on ``terminal`` states), and returns the min and max of
-    ``out - values`` over those states. ``matrix`` has gamma folded in.
-
-    >>> import numpy as np, scipy.sparse as sp
-    >>> matrix = sp.csr_matrix(0.5 * np.array([[1.0, 0.0], [0.0, 1.0], [0.0, 1.0], [0.0, 1.0]]))
-    >>> q, out = np.empty(4), np.empty(2)
-    >>> bellman_sweep(matrix, np.array([1.0, 2.0, 0.0, 0.0]), np.array([False, True]),
-    ...               np.array([2.0, 0.0]), out, q)
-    (0.0, 0.0)
-    >>> q.tolist(), out.tolist()
-    ([2.0, 2.0, 0.0, 0.0], [2.0, 0.0])
-    """
-    num_actions = _check_sweep(matrix, rewards, terminal, values, out)
-    if q_values.shape != rewards.shape:
-        raise ValueError(f"q_values has shape {q_values.shape}; expected {rewards.shape}")
-    first, last = (0, terminal.shape[0]) if states is None else states
-    kernel = _compiled("bellman")
-    return kernel(*_csr(matrix), rewards, terminal, values, out, q_values, num_actions, first, last)
-
-
 def gauss_seidel_sweep(
     matrix: Any,
     rewards: np.ndarray,
@@ -217,7 +173,7 @@ def gauss_seidel_sweep(
     solves for its own self-transition. Returns the min and max of B(old) - old, the
     synchronous Bellman residual of ``old`` (0 on terminal states, which stay at 0), with
     B(old)(s) = max_a [R(s, a) + sum_s' matrix[s * A + a, s'] old(s')] summed as
-    :func:`bellman_sweep` sums it. ``matrix`` has gamma folded in (gamma < 1 wherever a
+    :func:`csr_matvec_add` sums it. ``matrix`` has gamma folded in (gamma < 1 wherever a
     state's own action can keep it in place with certainty).
 
     >>> import numpy as np, scipy.sparse as sp
