@@ -227,19 +227,32 @@ class ExactDiagnostics:
         policies: list[np.ndarray] = []
         reference = None
         for diagnostics, learner in pairs:
-            if diagnostics._values is not self._values:
+            if diagnostics.known_values is not self._values:
                 continue  # not sharing the values: its call evaluates its own
             reference = diagnostics.reference(learner)
-            policies.append(np.asarray(_greedy_policy(learner), dtype=np.int64)[None])
-            log = getattr(learner, "greedy_log", None)
-            if isinstance(log, GreedyLog) and diagnostics.first_epsilon_optimal_step is None:
-                _, states, actions = log.peek()
-                own = log is diagnostics._log and diagnostics._policy is not None
-                base = diagnostics._policy if own else log.initial
-                if states.size and base is not None:
-                    policies.append(GreedyLog.policies_after(base, states, actions))
+            policies.append(diagnostics.next_policies(learner))
         if reference is not None:
             self._policy_values(reference, np.unique(np.concatenate(policies), axis=0))
+
+    @property
+    def known_values(self) -> dict[tuple[float, bytes], float]:
+        """The policy values known so far, by (gamma, policy bytes); shared by :meth:`fresh`."""
+        return self._values
+
+    def next_policies(self, learner: Any) -> np.ndarray:
+        """The policies (K, S) that the next call with ``learner`` evaluates.
+
+        Its greedy policy, and while the first epsilon-optimal step is unknown, the policy
+        after each change in its greedy log.
+        """
+        policies = [np.asarray(_greedy_policy(learner), dtype=np.int64)[None]]
+        log = getattr(learner, "greedy_log", None)
+        if isinstance(log, GreedyLog) and self.first_epsilon_optimal_step is None:
+            _, states, actions = log.peek()
+            base = self._policy if log is self._log and self._policy is not None else log.initial
+            if states.size:
+                policies.append(GreedyLog.policies_after(base, states, actions))
+        return np.concatenate(policies)
 
     def _changes(self, learner: Any, reference: ExactReference) -> int | None:
         """Take the learner's greedy changes; the step of the first epsilon-optimal one."""
