@@ -1,5 +1,6 @@
 import sys
 
+import pytest
 from click.testing import CliRunner
 
 from rlcore.cli.bench import bench, benchmark_folder, missing_modules
@@ -18,20 +19,24 @@ def test_unknown_benchmark_is_refused_with_the_known_names():
     assert "unknown benchmark 'nope'" in result.output and "value-iteration" in result.output
 
 
-def test_missing_peer_library_is_one_line_naming_the_extra(monkeypatch):
+@pytest.mark.parametrize("hidden", [["threadpoolctl"], ["threadpoolctl", "mdptoolbox"]])
+def test_missing_peer_library_is_one_line_naming_the_extra(monkeypatch, hidden):
     import subprocess
 
     from rlcore.cli import main
 
-    monkeypatch.setitem(sys.modules, "threadpoolctl", None)  # as if not installed
+    for name in hidden:
+        monkeypatch.setitem(sys.modules, name, None)  # as if not installed
     monkeypatch.setattr(subprocess, "run", _must_not_run)
     result = CliRunner().invoke(main, ["bench", "value-iteration"])
     assert result.exit_code == 1
-    lines = result.output.strip().splitlines()
-    assert lines == [
-        "Error: benchmark value-iteration needs threadpoolctl (not installed): "
-        "pip install -c constraints.txt -e '.[bench]'"
-    ]
+    (line,) = result.output.strip().splitlines()  # one line; without the bench extra it
+    # names its other peers too (pymdptoolbox), with the bench extra threadpoolctl alone
+    needs, _, advice = line.partition(" (not installed): ")
+    assert needs.startswith("Error: benchmark value-iteration needs ")
+    named = needs.removeprefix("Error: benchmark value-iteration needs ").split(", ")
+    assert set(hidden) <= set(named)
+    assert advice == "pip install -c constraints.txt -e '.[bench]'"
     assert "Traceback" not in result.output
 
 
