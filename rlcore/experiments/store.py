@@ -508,10 +508,13 @@ class ResultsStore:
         result: dict[str, Any],
         series: Sequence[Series] = (),
     ) -> None:
-        """In one fenced transaction: replace the run's rows by the attempt's, mark it finished."""
-        with transaction(self.connection):
-            if not self._finish(run, attempt, rows, wall_time, result, series):
-                raise self._stale(run, attempt)  # rolls back
+        """In one fenced transaction: replace the run's rows by the attempt's, mark it finished.
+
+        A stale attempt writes nothing (its own staged rows are dropped) and raises
+        :class:`StaleAttemptError`.
+        """
+        if not self.finish_attempts([(run, attempt, rows, wall_time, result, series)])[0]:
+            raise self._stale(run, attempt)
 
     @_names_the_file
     def finish_attempts(self, attempts: Sequence[Finished]) -> list[bool]:

@@ -7,7 +7,7 @@
   synchronous sweep (:class:`rlcore.mdp.bellman.BellmanOperator`) is this product followed
   by NumPy's elementwise max over actions, difference and bounds (measured faster than the
   same fused into the loop over rows, whose reductions keep the compiler from vectorising:
-  1.8x on a 10^4-state forest).
+  about 1.9x on a 10^4-state forest).
 - :func:`gauss_seidel_sweep`: one Gauss-Seidel sweep, in increasing or decreasing state
   order, fused with the synchronous Bellman residual of the values it starts from.
 
