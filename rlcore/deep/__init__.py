@@ -16,6 +16,7 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from rlcore.deep.batched import BatchedDQN
     from rlcore.deep.cem import cem_argmax
     from rlcore.deep.config import ARCHITECTURES, ZOO_CARTPOLE, DQNConfig, FittedQConfig
     from rlcore.deep.dqn import DQN
@@ -38,6 +39,7 @@ _MODULES = {
     "ZOO_CARTPOLE": "config",
     "DQNConfig": "config",
     "FittedQConfig": "config",
+    "BatchedDQN": "batched",
     "DQN": "dqn",
     "FittedQ": "fitted_q",
     "LOSSES": "losses",
@@ -61,6 +63,7 @@ __all__ = [
     "DQN",
     "LOSSES",
     "ZOO_CARTPOLE",
+    "BatchedDQN",
     "DQNConfig",
     "FittedQ",
     "FittedQConfig",

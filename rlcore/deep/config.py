@@ -24,6 +24,8 @@ import typing
 from dataclasses import dataclass
 from typing import Any, Literal
 
+import gymnasium as gym
+
 from rlcore.schedules import Schedule, as_schedule
 from rlcore.validation import (
     check_choice,
@@ -41,6 +43,7 @@ __all__ = [
     "DQNConfig",
     "FittedQConfig",
     "LossName",
+    "batch_refusal",
 ]
 
 #: A network layout (a row of :data:`rlcore.deep.networks.NETWORKS`).
@@ -177,3 +180,24 @@ class FittedQConfig:
         for name in ("batch_size", "epochs"):
             check_integer(getattr(self, name), name, minimum=1)
         check_integer(self.min_steps, "min_steps", minimum=0)
+
+
+def batch_refusal(
+    config: DQNConfig, observation_space: Any = None, action_space: Any = None
+) -> str | None:
+    """Why K seeds of ``config`` on these spaces cannot run as one BatchedDQN (None: they can).
+
+    Without spaces, only the configuration is judged (the runner plans its jobs before any
+    env is made).
+    """
+    if config.architecture != "shared":
+        return f"architecture {config.architecture!r} (only 'shared' is batched)"
+    if getattr(config, "prioritized_replay", False):
+        return "prioritized replay (only uniform replay is batched)"
+    if observation_space is not None and not isinstance(observation_space, gym.spaces.Box):
+        return f"observation space {observation_space} (only Box observations are batched)"
+    if action_space is not None and (
+        not isinstance(action_space, gym.spaces.Discrete) or int(action_space.start) != 0
+    ):
+        return f"action space {action_space} (only Discrete(n) actions are batched)"
+    return None

@@ -71,8 +71,10 @@ class LearnerSpec:
     extra: str | None = None
     """The optional dependencies it needs, as rlcore's extra (``"deep"``: torch), or None."""
     batched: bool = False
-    """Whether the runner may run a cell's seeds as one batch
-    (:class:`rlcore.tabular.batched.BatchedRun`, per-seed results identical to runs alone)."""
+    """Whether the runner may run a cell's seeds as one batch, each seed's results identical
+    to its run alone (:class:`rlcore.tabular.batched.BatchedRun` for the tabular learners,
+    :class:`rlcore.deep.BatchedDQN` for DQN, :class:`rlcore.policy_search.BatchedReinforce`
+    for REINFORCE)."""
 
     @property
     def config_type(self) -> type[Any]:
@@ -148,6 +150,7 @@ LEARNERS: dict[str, LearnerSpec] = {
         "rlcore.deep.config:DQNConfig",
         "Deep Q-learning (DQN): replay window and target network (needs torch).",
         "deep",
+        batched=True,
     ),
     "fitted-q": _mdp(
         "rlcore.deep:FittedQ",
@@ -164,6 +167,7 @@ LEARNERS: dict[str, LearnerSpec] = {
         "rlcore.policy_search:Reinforce",
         "rlcore.policy_search.config:ReinforceConfig",
         "REINFORCE: likelihood-ratio policy gradient with reward-to-go and a baseline.",
+        batched=True,
     ),
     "epsilon-greedy": _bandit("EpsilonGreedy", "bandit: epsilon-greedy"),
     "explore-then-commit": _bandit("ExploreThenCommit", "bandit: explore then commit"),

@@ -20,6 +20,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from rlcore.envs import action_arrows, grid_shape, make_registered
@@ -318,17 +319,24 @@ def _learn(spec: RunSpec, writer: MetricWriter, progress: bool = False) -> dict[
 def batchable(spec: RunSpec) -> bool:
     """Whether ``spec``'s cell may run as one batch (:func:`execute_batch`).
 
-    Its learner's registry row says so (the tabular learners), its budget is in steps, its
-    exploration is epsilon-greedy or greedy and it keeps ``fast=True``. Whether its env
-    takes the compiled kernel is known only once made: :func:`execute_batch` runs the seeds
-    one by one when it does not.
+    Its learner's registry row says so and its budget is in steps. A tabular learner also
+    needs epsilon-greedy or greedy exploration and ``fast=True``; DQN a configuration
+    :class:`~rlcore.deep.BatchedDQN` takes (:func:`rlcore.deep.config.batch_refusal`);
+    REINFORCE the MLP softmax policy (:class:`~rlcore.policy_search.BatchedReinforce`).
+    Whether the env can be batched is known only once made: :func:`execute_batch` runs the
+    seeds one by one when it cannot.
     """
-    config = spec.config
+    row, config = learner_spec(spec.learner), spec.config
+    if not (row.batched and spec.budget is not None and spec.budget.unit == "steps"):
+        return False
+    if row.class_name == "DQN":
+        from rlcore.deep.config import batch_refusal
+
+        return batch_refusal(config) is None
+    if row.class_name == "Reinforce":
+        return getattr(config, "policy", None) in ("auto", "mlp_softmax")
     return (
-        learner_spec(spec.learner).batched
-        and spec.budget is not None
-        and spec.budget.unit == "steps"
-        and getattr(config, "exploration", None) in ("epsilon_greedy", "greedy")
+        getattr(config, "exploration", None) in ("epsilon_greedy", "greedy")
         and getattr(config, "fast", False) is True
     )
 
@@ -345,8 +353,8 @@ def execute_batch(store_path: str, runs: list[tuple[int, str, int]]) -> list[str
     run of the batch with the same error. Returns each run's status.
     """
     specs = [RunSpec.from_json(text) for _, text, _ in runs]
-    env = make_environment(specs[0].env)
-    if not _kernel_env(env):
+    learn = _batch_learning(specs[0])
+    if learn is None:
         return [execute_run(store_path, run, text, attempt=attempt)
                 for run, text, attempt in runs]  # fmt: skip
     store = ResultsStore(store_path, verify=False)  # the runner verified it
@@ -356,7 +364,7 @@ def execute_batch(store_path: str, runs: list[tuple[int, str, int]]) -> list[str
         live = [index for index, ok in enumerate(started) if ok]
         writers = [MetricWriter(store, runs[i][0], runs[i][2], batch_size=1 << 62) for i in live]
         try:
-            results = _learn_batch([specs[i] for i in live], env, writers) if live else []
+            results = learn([specs[i] for i in live], writers) if live else []
         except BaseException as error:
             for writer in writers:
                 writer.fail(f"{type(error).__name__}: {error}")
@@ -372,10 +380,24 @@ def execute_batch(store_path: str, runs: list[tuple[int, str, int]]) -> list[str
         store.close()
 
 
-def _kernel_env(env: Any) -> bool:
+def _batch_learning(first: RunSpec) -> Any:
+    """How a cell's seeds learn together, ``learn(specs, writers) -> results``; None: alone."""
+    env = make_environment(first.env)
+    if learner_spec(first.learner).class_name == "DQN":
+        from rlcore.deep.config import batch_refusal
+
+        if batch_refusal(first.config, env.observation_space, env.action_space) is not None:
+            return None
+        return _learn_dqn_batch
+    if learner_spec(first.learner).class_name == "Reinforce":
+        box = isinstance(env.observation_space, gym.spaces.Box)
+        discrete = isinstance(env.action_space, gym.spaces.Discrete)
+        return _learn_reinforce_batch if box and discrete else None  # the MLP softmax's spaces
     from rlcore.tabular.simulator import kernel_env
 
-    return not isinstance(kernel_env(env), str)
+    if isinstance(kernel_env(env), str):
+        return None
+    return lambda specs, writers: _learn_batch(specs, env, writers)
 
 
 def _learn_batch(
@@ -418,6 +440,96 @@ def _learn_batch(
         measured.write_episodes()
         results.append(measured.result(view))
     return results
+
+
+class _BatchPoints:
+    """A BatchedDQN's callback: every seed measured at every ``every`` steps, as alone."""
+
+    def __init__(self, measurements: list[_Measurements], every: int) -> None:
+        self.measurements, self.every = measurements, every
+        self.last = -1
+
+    def __call__(self, batch: Any) -> None:
+        for measured, learner in zip(self.measurements, batch.learners, strict=True):
+            measured.measure(learner, measured.episodes(learner))
+        self.last = batch.num_timesteps
+
+
+def _seed_learners(
+    specs: list[RunSpec], writers: list[MetricWriter]
+) -> tuple[list[Any], list[_Measurements]]:
+    """Each run's learner and measurements, built as :func:`_learn` builds them alone."""
+    row = learner_spec(specs[0].learner)
+    learners: list[Any] = []
+    measurements: list[_Measurements] = []
+    for spec, writer in zip(specs, writers, strict=True):
+        learner_seed, eval_seed = spawn_seeds(spec.seed, 2)
+        learners.append(row.factory(make_environment(spec.env), spec.config, learner_seed))
+        like = measurements[0] if measurements else None
+        measurements.append(_Measurements(spec, learners[-1].env, writer, eval_seed, like))
+    return learners, measurements
+
+
+def _results(learners: list[Any], measurements: list[_Measurements]) -> list[dict[str, Any]]:
+    results = []
+    for measured, learner in zip(measurements, learners, strict=True):
+        measured.write_episodes()
+        results.append(measured.result(learner))
+    return results
+
+
+def _learn_dqn_batch(specs: list[RunSpec], writers: list[MetricWriter]) -> list[dict[str, Any]]:
+    """The seeds of one DQN cell as one :class:`~rlcore.deep.BatchedDQN`.
+
+    Each is measured as :func:`_learn` measures it alone (the same learner, callback points
+    and evaluations).
+    """
+    from rlcore.deep import BatchedDQN
+
+    first = specs[0]
+    assert first.budget is not None
+    learners, measurements = _seed_learners(specs, writers)
+    batch = BatchedDQN.from_learners(learners)
+    points = _BatchPoints(measurements, first.measure.eval_every)
+    batch.learn(first.budget.amount, callback=points)
+    if points.last != batch.num_timesteps:  # the end, between two points
+        points(batch)
+    return _results(batch.learners, measurements)
+
+
+class _SeedPoints:
+    """A BatchedReinforce's callback: each seed's own :class:`_MeasurementPoints`."""
+
+    def __init__(self, points: dict[int, _MeasurementPoints], every: int) -> None:
+        self.points, self.every = points, every
+
+    def __call__(self, learner: Any) -> None:
+        self.points[id(learner)](learner)
+
+
+def _learn_reinforce_batch(
+    specs: list[RunSpec], writers: list[MetricWriter]
+) -> list[dict[str, Any]]:
+    """The seeds of one REINFORCE cell as one :class:`~rlcore.policy_search.BatchedReinforce`.
+
+    Each is measured where and as :func:`_learn` measures it alone.
+    """
+    from rlcore.policy_search import BatchedReinforce
+
+    first = specs[0]
+    assert first.budget is not None
+    learners, measurements = _seed_learners(specs, writers)
+    every = first.measure.eval_every
+    points = {id(learner): _MeasurementPoints(measured, "steps", every)
+              for learner, measured in zip(learners, measurements, strict=True)}  # fmt: skip
+    BatchedReinforce.from_learners(learners).learn(
+        first.budget.amount, callback=_SeedPoints(points, every)
+    )
+    for learner, measured in zip(learners, measurements, strict=True):
+        step = measured.episodes(learner)
+        if points[id(learner)].last != (step, len(learner.episode_returns)):  # the end
+            measured.measure(learner, step)
+    return _results(learners, measurements)
 
 
 # -- bandits ----------------------------------------------------------------------------

@@ -16,6 +16,7 @@ from __future__ import annotations
 from typing import Any
 
 from rlcore.policy_search.baselines import LinearValueBaseline, RunningMeanBaseline
+from rlcore.policy_search.batched import BatchedReinforce
 from rlcore.policy_search.config import FiniteDifferenceConfig, ReinforceConfig
 from rlcore.policy_search.finite_difference import (
     FiniteDifference,
@@ -42,6 +43,7 @@ from rlcore.policy_search.reinforce import Episode, Reinforce, reinforce_gradien
 __all__ = [
     "LEARNERS",
     "POLICIES",
+    "BatchedReinforce",
     "Episode",
     "EpisodeLearner",
     "FiniteDifference",

@@ -105,6 +105,28 @@ class MLPSoftmaxPolicy:
         """P, the number of weights and biases."""
         return sum(a.size for a in self._arrays)
 
+    @property
+    def layers(self) -> list[np.ndarray]:
+        """The live NumPy weights, layer by layer: weight (out, in), then bias (out,)."""
+        return list(self._arrays)
+
+    def keep_weights_in(self, arrays: Sequence[np.ndarray]) -> None:
+        """Hold the weights in ``arrays`` from now on, copying the current values in.
+
+        ``arrays`` are float64 arrays of the shapes of :attr:`layers` that the caller owns,
+        e.g. slices of K policies' weights stacked for one batched product
+        (:class:`rlcore.policy_search.BatchedReinforce`); the policy reads and writes them.
+        """
+        arrays = list(arrays)
+        if len(arrays) != len(self._arrays) or any(
+            a.shape != b.shape or a.dtype != np.float64
+            for a, b in zip(arrays, self._arrays, strict=True)
+        ):
+            raise ValueError("keep_weights_in needs float64 arrays of the shapes of layers")
+        for target, source in zip(arrays, self._arrays, strict=True):
+            target[...] = source
+        self._arrays = arrays
+
     def torch_parameters(self) -> list[torch.Tensor]:
         """The network's tensors (weight, bias per layer), for torch optimisers."""
         return self._tensors

@@ -143,7 +143,16 @@ class Reinforce(PolicySearchLearner):
             return {}
         episode = Episode(observations, actions, np.asarray(rewards, dtype=np.float64))
         self._trajectory = ([], [], [])
-        self.progress.record(float(episode.rewards.sum()), len(rewards))
+        return self.learn_episode(episode)
+
+    def learn_episode(self, episode: Episode) -> dict[str, float]:
+        """Book a finished episode and learn from the batch once it is full.
+
+        What :meth:`update` does at an episode's end (:class:`~rlcore.policy_search.
+        BatchedReinforce` hands its seeds their episodes whole). Returns
+        ``rollout/episode_return`` and, after a policy update, ``train/gradient_norm``.
+        """
+        self.progress.record(float(episode.rewards.sum()), episode.rewards.size)
         self.batch.append(episode)
         metrics = {"rollout/episode_return": self.episode_returns[-1]}
         if len(self.batch) >= self.config.episodes_per_update:

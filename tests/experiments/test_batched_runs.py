@@ -172,3 +172,72 @@ name = "q-learning"
         gaps = store.metric_rows(run["id"], "eval/gap")
         assert [step for step, _, _ in gaps] == [0, 100, 200, 300]
         assert np.isfinite([value for _, _, value in gaps]).all()
+
+
+DQN_TOML = """
+[experiment]
+name = "dqn-batched"
+seed = 1
+seeds = 3
+
+[[grid]]
+name = "pole"
+env = { id = "CartPole-v1", label = "pole" }
+budget = { steps = 400 }
+measure = { eval_every = 150, eval_episodes = 2, eval_max_steps = 50 }
+[[grid.learner]]
+name = "dqn"
+learning_starts = 60
+train_freq = 16
+gradient_steps = 4
+batch_size = 16
+target_update_interval = 32
+buffer_size = 300
+net_arch = [16]
+"""
+
+
+@pytest.mark.parametrize("backend", ["serial", "process"])
+def test_each_batched_dqn_run_equals_the_run_alone(tmp_path: Path, backend: str) -> None:
+    pytest.importorskip("torch")
+    specs = expand_runs(experiment(DQN_TOML))
+    assert all(batchable(spec) for spec in specs)
+    batched = run_experiment(experiment(DQN_TOML), tmp_path / "batched", backend=backend,
+                             workers=2, progress=False)  # fmt: skip
+    alone = run_experiment(experiment(DQN_TOML), tmp_path / "alone", backend="serial",
+                           progress=False, batch=False)  # fmt: skip
+    assert batched.complete and alone.complete and batched.total == 3
+    first, second = record(tmp_path / "batched"), record(tmp_path / "alone")
+    assert first == second
+    rows = first["pole/pole/dqn/0"][2]
+    assert [step for step, _, _ in rows["eval/greedy_return"]] == [0, 150, 300, 400]
+    assert rows["rollout/episode_return"]
+
+
+def test_dqn_cells_batcheddqn_cannot_take_run_seed_by_seed(tmp_path: Path) -> None:
+    pytest.importorskip("torch")
+    text = DQN_TOML.replace('name = "dqn"\n', 'name = "dqn"\narchitecture = "per_action"\n')
+    assert not any(batchable(spec) for spec in expand_runs(experiment(text)))
+    lake = DQN_TOML.replace('"CartPole-v1"', '"FrozenLake-v1"').replace("seeds = 3", "seeds = 2")
+    assert all(batchable(spec) for spec in expand_runs(experiment(lake)))  # known once made
+    result = run_experiment(experiment(lake), tmp_path / "lake", backend="serial",
+                            progress=False)  # fmt: skip
+    alone = run_experiment(experiment(lake), tmp_path / "alone", backend="serial",
+                           progress=False, batch=False)  # fmt: skip
+    assert result.complete and alone.complete
+    assert record(tmp_path / "lake") == record(tmp_path / "alone")
+
+
+def test_each_batched_reinforce_run_equals_the_run_alone(tmp_path: Path) -> None:
+    pytest.importorskip("torch")
+    text = (DQN_TOML.replace("dqn-batched", "reinforce-batched")
+            .split("[[grid.learner]]")[0] + '[[grid.learner]]\nname = "reinforce"\n')  # fmt: skip
+    assert all(batchable(spec) for spec in expand_runs(experiment(text)))
+    batched = run_experiment(experiment(text), tmp_path / "batched", backend="process",
+                             workers=2, progress=False)  # fmt: skip
+    alone = run_experiment(experiment(text), tmp_path / "alone", backend="serial",
+                           progress=False, batch=False)  # fmt: skip
+    assert batched.complete and alone.complete
+    assert record(tmp_path / "batched") == record(tmp_path / "alone")
+    linear = text.replace('name = "reinforce"\n', 'name = "reinforce"\npolicy = "linear_softmax"\n')
+    assert not any(batchable(spec) for spec in expand_runs(experiment(linear)))
