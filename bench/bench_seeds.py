@@ -1,15 +1,18 @@
-"""Many seeds in one process: 16 DQN seeds as one BatchedDQN against one seed alone.
+"""Many seeds in one process: 16 seeds as one batch against one seed alone (DQN, REINFORCE).
 
-Both rows run in this process with one torch thread, side by side: one seed of DQN with
-rlcore's defaults on CartPole-v1 (``DQN(...).learn(steps)``, the seed-by-seed unit), then
-the 16 seeds as one :class:`rlcore.deep.BatchedDQN` (each bit-identical to its seed alone).
-The table gives each row's wall time, the batch's time as a multiple of one seed's (target:
-at most 4x, that is at least 4x the seeds per second), and each seed's final 20-episode
-greedy evaluation (target: at least 14 of 16 at 475 or more). ``--check`` also runs the
-seeds alone and checks that each equals its batched twin bit for bit (16x one seed's time).
+Every row runs in this process with one torch thread, side by side, on CartPole-v1 with
+rlcore's defaults: one seed alone (``DQN(...).learn(steps)``, the seed-by-seed unit), then
+the 16 seeds as one :class:`rlcore.deep.BatchedDQN` (each bit-identical to its seed alone);
+the same for REINFORCE (MLP softmax, 100,000 steps) and
+:class:`rlcore.policy_search.BatchedReinforce`. The table gives each row's wall time, the
+batch's time as a multiple of one seed's (target: at most 4x, that is at least 4x the
+seeds per second), and the final 20-episode greedy evaluations (target: at least 14 of 16
+at 475 or more). Seed 0 of each batch is checked bit for bit against the seed alone;
+``--check`` checks every seed (16x one seed's time more).
 
-    .venv/bin/python bench/bench_seeds.py              # 16 seeds, 50,000 steps (a few minutes)
-    .venv/bin/python bench/bench_seeds.py --quick      # 4 seeds, 5,000 steps, smoke run
+    .venv/bin/python bench/bench_seeds.py              # 16 seeds (about 5 minutes quiet)
+    .venv/bin/python bench/bench_seeds.py --quick      # 4 seeds, short budgets, smoke run
+    .venv/bin/python bench/bench_seeds.py --only dqn   # or --only reinforce
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import print_table
 
 from rlcore.deep import DQN, BatchedDQN
+from rlcore.policy_search import BatchedReinforce, Reinforce
 
 ENV_ID = "CartPole-v1"
 SOLVED = 475.0
@@ -49,7 +53,7 @@ def evaluate(predict: Any, episodes: int = 20, seed: int = 20_000) -> float:
     return float(np.mean(returns))
 
 
-def same(first: DQN, second: DQN) -> bool:
+def same_dqn(first: DQN, second: DQN) -> bool:
     """Equal weights, target, replay rows and learning curve."""
     pairs = [(first.q_network, second.q_network), (first.target_network, second.target_network)]
     for a, b in pairs:
@@ -62,55 +66,81 @@ def same(first: DQN, second: DQN) -> bool:
     )
 
 
+def same_reinforce(first: Reinforce, second: Reinforce) -> bool:
+    """Equal parameters and learning curve."""
+    return first.episode_returns == second.episode_returns and bool(
+        np.array_equal(first.policy.parameters, second.policy.parameters)
+    )
+
+
+def compare(label: str, alone: Any, batched: Any, seeds: list[int], steps: int,
+            check: bool) -> list[list[Any]]:
+    """Rows for one learner: one seed alone against the seeds batched."""
+    start = time.perf_counter()
+    one = alone(0).learn(steps)
+    one_seconds = time.perf_counter() - start
+    print(f"# {label}, one seed: {one_seconds:.1f} s", flush=True)
+    start = time.perf_counter()
+    batch = batched(seeds).learn(steps)
+    batch_seconds = time.perf_counter() - start
+    print(f"# {label}, {len(seeds)} seeds batched: {batch_seconds:.1f} s", flush=True)
+    learners = batch.learners
+    equal = same_dqn if label == "DQN" else same_reinforce
+    identical = equal(learners[0], one)
+    if check:
+        identical = identical and all(equal(lr, alone(lr.seed).learn(steps)) for lr in learners[1:])
+    finals = [evaluate(learner.predict) for learner in learners]
+    one_final = evaluate(one.predict)
+    count = len(seeds)
+    print(f"{label} final 20-episode greedy evaluation per seed: "
+          + ", ".join(f"{seed}: {final:.0f}" for seed, final in zip(seeds, finals, strict=True)))
+    print(f"{label}: batch / one seed {batch_seconds / one_seconds:.2f}x (target <= 4x); "
+          f"bit-identical to the seed alone ({'every seed' if check else 'seed 0'}): "
+          f"{identical}", flush=True)
+    if not identical:
+        raise SystemExit(f"{label}: a batched seed differs from the seed alone")
+    return [
+        [f"{label}, one seed alone", 1, steps, one_seconds, 1.0,
+         f"{int(one_final >= SOLVED)}/1", one_final],
+        [f"{label}, {count} seeds batched", count, steps, batch_seconds,
+         batch_seconds / one_seconds, f"{sum(f >= SOLVED for f in finals)}/{count}",
+         statistics.median(finals)],
+    ]  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--quick", action="store_true", help="4 seeds, 5,000 steps")
-    parser.add_argument("--seeds", type=int, default=None, help="seeds in the batch (16)")
-    parser.add_argument("--steps", type=int, default=None, help="steps per seed (50,000)")
-    parser.add_argument("--check", action="store_true", help="also run every seed alone")
+    parser.add_argument("--quick", action="store_true", help="4 seeds, short budgets")
+    parser.add_argument("--seeds", type=int, default=None, help="seeds in a batch (16)")
+    parser.add_argument("--dqn-steps", type=int, default=None, help="DQN steps (50,000)")
+    parser.add_argument("--reinforce-steps", type=int, default=None,
+                        help="REINFORCE steps (100,000)")  # fmt: skip
+    parser.add_argument("--only", choices=["dqn", "reinforce"], action="append")
+    parser.add_argument("--check", action="store_true", help="check every seed alone too")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    steps = args.steps or (5_000 if args.quick else 50_000)
-    count = args.seeds or (4 if args.quick else 16)
-    seeds = list(range(count))
-
-    start = time.perf_counter()
-    one = DQN(gym.make(ENV_ID), seed=0, horizon=steps).learn(steps)
-    one_seconds = time.perf_counter() - start
-    print(f"# one seed: {one_seconds:.1f} s", flush=True)
-
-    start = time.perf_counter()
-    batch = BatchedDQN(ENV_ID, seeds, horizon=steps).learn(steps)
-    batch_seconds = time.perf_counter() - start
-    print(f"# {count} seeds batched: {batch_seconds:.1f} s", flush=True)
-
-    learners = batch.learners
-    finals = [evaluate(learner.predict) for learner in learners]
-    identical = same(learners[0], one)
-    if args.check:
-        for learner in learners[1:]:
-            alone = DQN(gym.make(ENV_ID), seed=learner.seed, horizon=steps).learn(steps)
-            identical = identical and same(learner, alone)
-
-    print(f"\nDQN, rlcore defaults, {ENV_ID}, {steps} steps per seed, one torch thread\n")
-    print_table(
-        ["run", "seeds", "wall s", "seeds/s", "x one seed", "final >= 475", "median final"],
-        [
-            ["one seed alone", 1, one_seconds, 1 / one_seconds, 1.0,
-             f"{int(evaluate(one.predict) >= SOLVED)}/1", evaluate(one.predict)],
-            [f"{count} seeds, BatchedDQN", count, batch_seconds, count / batch_seconds,
-             batch_seconds / one_seconds, f"{sum(f >= SOLVED for f in finals)}/{count}",
-             statistics.median(finals)],
-        ],
-    )  # fmt: skip
-    print("\nfinal 20-episode greedy evaluation per seed: "
-          + ", ".join(f"{seed}: {final:.0f}" for seed, final in zip(seeds, finals, strict=True)))
-    checked = "every seed" if args.check else "seed 0"
-    print(f"bit-identical to the seed alone ({checked}): {identical}")
-    print(f"batch time / one seed: {batch_seconds / one_seconds:.2f}x (target <= 4x); "
-          f"seeds per second {count * one_seconds / batch_seconds:.1f}x seed by seed")
-    if not identical:
-        raise SystemExit(1)
+    seeds = list(range(args.seeds or (4 if args.quick else 16)))
+    dqn_steps = args.dqn_steps or (3_000 if args.quick else 50_000)
+    reinforce_steps = args.reinforce_steps or (5_000 if args.quick else 100_000)
+    chosen = args.only or ["dqn", "reinforce"]
+    rows: list[list[Any]] = []
+    if "dqn" in chosen:
+        rows += compare(
+            "DQN",
+            lambda seed: DQN(gym.make(ENV_ID), seed=seed, horizon=dqn_steps),
+            lambda seeds: BatchedDQN(ENV_ID, seeds, horizon=dqn_steps),
+            seeds, dqn_steps, args.check,
+        )  # fmt: skip
+    if "reinforce" in chosen:
+        rows += compare(
+            "REINFORCE",
+            lambda seed: Reinforce(gym.make(ENV_ID), seed=seed),
+            lambda seeds: BatchedReinforce(ENV_ID, seeds),
+            seeds, reinforce_steps, args.check,
+        )  # fmt: skip
+    print(f"\n{ENV_ID}, rlcore defaults, one torch thread, final = 20-episode greedy evaluation\n")
+    print_table(["run", "seeds", "steps", "wall s", "x one seed", "final >= 475",
+                 "median final"], rows)  # fmt: skip
 
 
 if __name__ == "__main__":

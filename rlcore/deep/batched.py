@@ -51,13 +51,58 @@ from rlcore.deep.loop import begin_episode
 from rlcore.deep.losses import td_targets
 from rlcore.deep.networks import SharedQNetwork
 from rlcore.deep.replay import DEFAULT_MEMORY_LIMIT, FIELDS
+from rlcore.envs.cartpoles import CartPoles, cartpoles_refusal
 from rlcore.validation import check_integer
 
 __all__ = ["BatchedDQN", "batch_refusal"]
 
 
-def _stack(tensors: Iterable[torch.Tensor]) -> torch.Tensor:
-    return torch.stack([tensor.detach() for tensor in tensors]).clone()
+#: A seed's share of a stacked parameter must be a whole number of these floats (a cache
+#: line, torch's vector width at most) for torch's vectorized CPU kernels (fused Adam, lerp)
+#: to treat each seed's numbers as they treat one network's; other parameters are kept as K
+#: separate tensors.
+_BLOCK = 16
+
+
+class _Slot:
+    """One parameter of the K networks: (K, *shape) as one stacked tensor, or K tensors.
+
+    ``leaves`` are what the optimizer steps; ``value()`` is the (K, *shape) tensor the
+    forward pass uses; ``seed(k)`` is seed k's part.
+    """
+
+    def __init__(self, tensors: list[torch.Tensor], trained: bool) -> None:
+        self.count = len(tensors)
+        self.split = tensors[0].numel() % _BLOCK != 0
+        detached = [tensor.detach().clone().unsqueeze(0) for tensor in tensors]
+        self.leaves = detached if self.split else [torch.cat(detached)]
+        for leaf in self.leaves:
+            leaf.requires_grad_(trained)
+
+    def value(self) -> torch.Tensor:
+        return torch.cat(self.leaves) if self.split else self.leaves[0]
+
+    def seed(self, k: int) -> torch.Tensor:
+        return self.leaves[k][0] if self.split else self.leaves[0][k]
+
+    def leaf_of(self, k: int) -> tuple[torch.Tensor, int | None]:
+        """(the leaf holding seed k, its index in the leaf, None for the whole leaf)."""
+        return (self.leaves[k], None) if self.split else (self.leaves[0], k)
+
+    def grad_rows(self) -> torch.Tensor:
+        """The gradient, one row per seed: (K, numel)."""
+        grads = [leaf.grad for leaf in self.leaves]
+        grad = torch.cat(grads) if self.split else grads[0]  # type: ignore[arg-type]
+        return grad.reshape(self.count, -1)
+
+    def scale_grad(self, coefficient: torch.Tensor) -> None:
+        """Multiply seed k's gradient by ``coefficient[k]``."""
+        if self.split:
+            for k, leaf in enumerate(self.leaves):
+                leaf.grad.mul_(coefficient[k])  # type: ignore[union-attr]
+        else:
+            grad = self.leaves[0].grad
+            grad.mul_(coefficient.reshape(self.count, *([1] * (grad.dim() - 1))))  # type: ignore[union-attr]
 
 
 class BatchedDQN:
@@ -134,40 +179,49 @@ class BatchedDQN:
         self.num_gradient_steps = first.num_gradient_steps
         self._stack_networks(learners)
         self._stack_replay(learners)
+        envs = [learner.env for learner in learners]
+        self.cartpoles = (
+            CartPoles(envs) if all(cartpoles_refusal(env) is None for env in envs) else None
+        )
+        """CartPole envs stepped as one computation (:mod:`rlcore.envs.cartpoles`), or None."""
+        if self.cartpoles is not None:
+            for k, learner in enumerate(learners):
+                if learner.progress.observation is not None:  # an episode in progress
+                    self.cartpoles.started(k)
 
     def _linear_layers(self, network: torch.nn.Module) -> list[torch.nn.Linear]:
         if not isinstance(network, SharedQNetwork):  # pragma: no cover - batch_refusal's job
             raise ValueError("only the shared layout is batched")
         return [layer for layer in network.body if isinstance(layer, torch.nn.Linear)]
 
+    def _slots(self, networks: list[torch.nn.Module], trained: bool) -> list[_Slot]:
+        """The K networks' parameters, layer by layer (weight (out, in), bias (1, out))."""
+        layers = [self._linear_layers(network) for network in networks]
+        slots = []
+        for index in range(len(layers[0])):
+            slots.append(_Slot([net[index].weight for net in layers], trained))
+            slots.append(_Slot([net[index].bias.unsqueeze(0) for net in layers], trained))
+        return slots
+
     def _stack_networks(self, learners: list[DQN]) -> None:
-        online = [self._linear_layers(learner.q_network) for learner in learners]
-        target = [self._linear_layers(learner.target_network) for learner in learners]
-        count = len(online[0])
-        self.weights = [_stack(net[i].weight for net in online) for i in range(count)]
-        self.biases = [_stack(net[i].bias.unsqueeze(0) for net in online) for i in range(count)]
-        self.target_weights = [_stack(net[i].weight for net in target) for i in range(count)]
-        self.target_biases = [
-            _stack(net[i].bias.unsqueeze(0) for net in target) for i in range(count)
-        ]
-        self.parameters: list[torch.Tensor] = []
-        for weight, bias in zip(self.weights, self.biases, strict=True):
-            self.parameters += [weight.requires_grad_(), bias.requires_grad_()]
-        self.target_parameters: list[torch.Tensor] = []
-        for weight, bias in zip(self.target_weights, self.target_biases, strict=True):
-            self.target_parameters += [weight, bias]
+        self.online = self._slots([learner.q_network for learner in learners], trained=True)
+        self.target = self._slots([learner.target_network for learner in learners], trained=False)
+        self.parameters = [leaf for slot in self.online for leaf in slot.leaves]
         group = learners[0].optimizer.param_groups[0]
         self.optimizer = torch.optim.Adam(self.parameters, lr=group["lr"], fused=True)
         self._stack_optimizer_state(learners)
-        # The acting loop's NumPy views of the live weights: (K, out, in) and (K, out, 1).
-        self._numpy_layers = [
-            (weight.detach().numpy(), bias.detach().numpy().transpose(0, 2, 1))
-            for weight, bias in zip(self.weights, self.biases, strict=True)
-        ]
+        self._refresh_numpy()
         self._synced_at = -1  # the first target update copies (a no-op when equal)
 
+    def _refresh_numpy(self) -> None:
+        """The acting loop's NumPy weights: (K, out, in) and (K, out, 1), views where stacked."""
+        values = [slot.value().detach().numpy() for slot in self.online]
+        self._numpy_layers = [
+            (values[i], values[i + 1].transpose(0, 2, 1)) for i in range(0, len(values), 2)
+        ]
+
     def _seed_parameters(self, learner: DQN) -> list[torch.Tensor]:
-        """One learner's online parameters in the order of ``self.parameters``."""
+        """One learner's online parameters in the order of ``self.online``."""
         layers = self._linear_layers(learner.q_network)
         return [tensor for layer in layers for tensor in (layer.weight, layer.bias)]
 
@@ -178,17 +232,20 @@ class BatchedDQN:
         ]
         if all(not state for seed in states for state in seed):
             return
-        for index, parameter in enumerate(self.parameters):
+        for index, slot in enumerate(self.online):
             entries: list[Any] = [seed[index] for seed in states]
             if any(not entry for entry in entries):
                 raise ValueError("some learners have optimizer state and others none")
-            self.optimizer.state[parameter] = {
-                "step": entries[0]["step"].clone(),
-                "exp_avg": _stack(e["exp_avg"].reshape(parameter.shape[1:]) for e in entries),
-                "exp_avg_sq": _stack(
-                    e["exp_avg_sq"].reshape(parameter.shape[1:]) for e in entries
-                ),
-            }
+            parts = slot.leaves if slot.split else [slot.leaves[0]]
+            groups = [[entry] for entry in entries] if slot.split else [entries]
+            for leaf, group in zip(parts, groups, strict=True):
+                self.optimizer.state[leaf] = {
+                    "step": group[0]["step"].clone(),
+                    **{
+                        name: torch.stack([e[name].reshape(leaf.shape[1:]) for e in group])
+                        for name in ("exp_avg", "exp_avg_sq")
+                    },
+                }
 
     def _stack_replay(self, learners: list[DQN]) -> None:
         buffers = [learner.replay_buffer for learner in learners]
@@ -219,21 +276,17 @@ class BatchedDQN:
         return [learner.seed for learner in self.learners_]
 
     def sync(self) -> None:
-        """Write the batch's state into its K learners: weights, target, Adam, replay, counts."""
+        """Write the batch's state into its K learners: weights, target, Adam, replay, counts,
+        and the envs' states."""
+        if self.cartpoles is not None:
+            self.cartpoles.write_back()
         with torch.no_grad():
             for k, learner in enumerate(self.learners_):
-                pairs = (
-                    (self._linear_layers(learner.q_network), self.weights, self.biases),
-                    (
-                        self._linear_layers(learner.target_network),
-                        self.target_weights,
-                        self.target_biases,
-                    ),
-                )
-                for layers, weights, biases in pairs:
-                    for layer, weight, bias in zip(layers, weights, biases, strict=True):
-                        layer.weight.copy_(weight[k])
-                        layer.bias.copy_(bias[k, 0])
+                for network, slots in ((learner.q_network, self.online),
+                                       (learner.target_network, self.target)):  # fmt: skip
+                    for index, layer in enumerate(self._linear_layers(network)):
+                        layer.weight.copy_(slots[2 * index].seed(k))
+                        layer.bias.copy_(slots[2 * index + 1].seed(k)[0])
                 self._sync_optimizer(k, learner)
                 buffer = learner.replay_buffer
                 for name in FIELDS:
@@ -245,14 +298,17 @@ class BatchedDQN:
         lr = self.optimizer.param_groups[0]["lr"]
         for group in learner.optimizer.param_groups:
             group["lr"] = lr
-        for stacked, own in zip(self.parameters, self._seed_parameters(learner), strict=True):
-            state = self.optimizer.state.get(stacked)
+        for slot, own in zip(self.online, self._seed_parameters(learner), strict=True):
+            leaf, row = slot.leaf_of(k)
+            state = self.optimizer.state.get(leaf)
             if not state:
                 continue
             learner.optimizer.state[own] = {
                 "step": state["step"].clone(),
-                "exp_avg": state["exp_avg"][k].reshape(own.shape).clone(),
-                "exp_avg_sq": state["exp_avg_sq"][k].reshape(own.shape).clone(),
+                **{
+                    name: state[name][0 if row is None else row].reshape(own.shape).clone()
+                    for name in ("exp_avg", "exp_avg_sq")
+                },
             }
 
     # -- acting ---------------------------------------------------------------------------
@@ -284,23 +340,22 @@ class BatchedDQN:
         return actions
 
     # -- learning -------------------------------------------------------------------------
-    def _forward(
-        self, x: torch.Tensor, weights: list[torch.Tensor], biases: list[torch.Tensor]
-    ) -> torch.Tensor:
+    def _forward(self, x: torch.Tensor, slots: list[_Slot]) -> torch.Tensor:
         """Q(s, .) of every seed's batch: (K, B, D) -> (K, B, A)."""
-        last = len(weights) - 1
-        for index, (weight, bias) in enumerate(zip(weights, biases, strict=True)):
+        last = len(slots) // 2 - 1
+        for index in range(0, len(slots), 2):
+            weight, bias = slots[index].value(), slots[index + 1].value()
             x = torch.baddbmm(bias, x, weight.transpose(1, 2))
-            if index < last:
+            if index // 2 < last:
                 x = torch.relu(x)
         return x
 
     def _next_values(self, next_observations: torch.Tensor) -> torch.Tensor:
         """V(s') per seed: (K, B)."""
-        target = self._forward(next_observations, self.target_weights, self.target_biases)
+        target = self._forward(next_observations, self.target)
         if not self.config.double:
             return target.max(dim=2).values
-        actions = self._forward(next_observations, self.weights, self.biases).max(dim=2).indices
+        actions = self._forward(next_observations, self.online).max(dim=2).indices
         return target.gather(2, actions.unsqueeze(2)).squeeze(2)
 
     def _targets(self, data: dict[str, torch.Tensor], part: slice) -> torch.Tensor:
@@ -316,18 +371,16 @@ class BatchedDQN:
         max_norm = self.config.max_grad_norm
         if max_norm is None:
             return
-        count = len(self.learners_)
-        grads = [p.grad for p in self.parameters if p.grad is not None]
-        norms = [torch.linalg.vector_norm(g.reshape(count, -1), dim=1) for g in grads]
+        norms = [torch.linalg.vector_norm(slot.grad_rows(), dim=1) for slot in self.online]
         total = torch.linalg.vector_norm(torch.stack(norms, dim=1), dim=1)  # (K, L) -> (K,)
         coefficient = torch.clamp(max_norm / (total + 1e-6), max=1.0)
-        for grad in grads:
-            grad.mul_(coefficient.reshape(count, *([1] * (grad.dim() - 1))))
+        for slot in self.online:
+            slot.scale_grad(coefficient)
 
     def _gradient_step(
         self, observations: torch.Tensor, actions: torch.Tensor, targets: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        q = self._forward(observations, self.weights, self.biases)
+        q = self._forward(observations, self.online)
         q = q.gather(2, actions.reshape(*actions.shape[:2], 1).long()).squeeze(2)  # (K, B)
         if self.config.loss == "squared":
             losses = torch.square(targets - q).mean(dim=1)
@@ -367,6 +420,7 @@ class BatchedDQN:
         self._check("Q-value", q_means)
         self._check("loss", losses)
         self.num_gradient_steps += gradient_steps
+        self._refresh_numpy()
 
     def _check(self, what: str, values: torch.Tensor, *, per: int = 1, offset: int = 0) -> None:
         """Raise, naming the seed and the steps, if ``values`` (K, ...) are not finite."""
@@ -390,12 +444,38 @@ class BatchedDQN:
         if tau == 1.0 and self._synced_at == self.num_gradient_steps:
             return
         with torch.no_grad():
-            for target, online in zip(self.target_parameters, self.parameters, strict=True):
-                if tau == 1.0:
-                    target.copy_(online)
-                else:
-                    target.lerp_(online, tau)
+            for target_slot, online_slot in zip(self.target, self.online, strict=True):
+                for target, online in zip(target_slot.leaves, online_slot.leaves, strict=True):
+                    if tau == 1.0:
+                        target.copy_(online)
+                    else:
+                        target.lerp_(online, tau)
         self._synced_at = self.num_gradient_steps
+
+    def _begin(self, k: int, learner: DQN) -> Any:
+        observation = begin_episode(learner)
+        if self.cartpoles is not None:
+            self.cartpoles.started(k)
+        return observation
+
+    def _step_envs(self, actions: list[int]) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray]:
+        """Every seed's env stepped: next observations, rewards, terminated, truncated."""
+        if self.cartpoles is not None:
+            return self.cartpoles.step(np.asarray(actions, dtype=np.int64))
+        count = len(self.learners_)
+        observations: list[Any] = []
+        rewards = np.zeros(count)
+        terminated, truncated = np.zeros(count, bool), np.zeros(count, bool)
+        for k, learner in enumerate(self.learners_):
+            observation, reward, terminated[k], truncated[k], _ = learner.env.step(actions[k])
+            observations.append(observation)
+            rewards[k] = float(reward)
+            if not math.isfinite(rewards[k]):
+                raise ValueError(
+                    f"reward {float(rewards[k])!r} of seed {learner.seed} at step "
+                    f"{self.num_timesteps + 1} is not finite"
+                )
+        return observations, rewards, terminated, truncated
 
     def _step(self) -> None:
         """One environment step of every seed, then training and target sync when due."""
@@ -403,33 +483,32 @@ class BatchedDQN:
         observations = [
             learner.progress.observation
             if learner.progress.observation is not None
-            else begin_episode(learner)
-            for learner in learners
+            else self._begin(k, learner)
+            for k, learner in enumerate(learners)
         ]
         actions = self._actions(observations)
+        next_observations, rewards, terminated, truncated = self._step_envs(actions)
         row = learners[0].replay_buffer.position
+        storage["observations"][:, row] = np.asarray(observations).reshape(
+            storage["observations"][:, row].shape
+        )
+        storage["actions"][:, row] = actions
+        storage["rewards"][:, row] = rewards
+        storage["next_observations"][:, row] = np.asarray(next_observations).reshape(
+            storage["next_observations"][:, row].shape
+        )
+        storage["terminated"][:, row] = terminated
+        ended = terminated | truncated
         for k, learner in enumerate(learners):
-            action, progress = actions[k], learner.progress
-            next_observation, env_reward, terminated, truncated, _ = learner.env.step(action)
-            reward = float(env_reward)
-            if not math.isfinite(reward):
-                raise ValueError(
-                    f"reward {reward!r} of seed {learner.seed} at step {self.num_timesteps + 1} "
-                    "is not finite"
-                )
-            storage["observations"][k, row] = observations[k]
-            storage["actions"][k, row] = action
-            storage["rewards"][k, row] = reward
-            storage["next_observations"][k, row] = next_observation
-            storage["terminated"][k, row] = terminated
-            progress.actions.append(action)
-            progress.episode_return += reward
-            if terminated or truncated:
+            progress = learner.progress
+            progress.actions.append(actions[k])
+            progress.episode_return += float(rewards[k])
+            if ended[k]:
                 progress.returns.append(progress.episode_return)
                 progress.lengths.append(len(progress.actions))
                 progress.observation = None
             else:
-                progress.observation = next_observation
+                progress.observation = next_observations[k]
             buffer = learner.replay_buffer
             buffer.position = (row + 1) % buffer.capacity
             buffer.size = min(buffer.size + 1, buffer.capacity)
@@ -471,6 +550,8 @@ class BatchedDQN:
                     break
         finally:
             bar.close()
+            if self.cartpoles is not None:
+                self.cartpoles.write_back()
         return self
 
     def __repr__(self) -> str:

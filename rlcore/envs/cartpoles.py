@@ -108,7 +108,7 @@ class CartPoles:
                 raise ValueError(f"env {index}'s CartPole constants differ from env 0's")
 
     def started(self, k: int) -> None:
-        """Read env k's state after its reset (through ``env.reset``)."""
+        """Read env k's state: after its reset (through ``env.reset``), or mid-episode."""
         state = self.inner[k].state
         if state is None:
             raise ValueError(f"env {k} has not been reset")
