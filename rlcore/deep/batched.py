@@ -91,8 +91,8 @@ class _Slot:
 
     def grad_rows(self) -> torch.Tensor:
         """The gradient, one row per seed: (K, numel)."""
-        grads = [leaf.grad for leaf in self.leaves]
-        grad = torch.cat(grads) if self.split else grads[0]  # type: ignore[arg-type]
+        grads: list[Any] = [leaf.grad for leaf in self.leaves]
+        grad = torch.cat(grads) if self.split else grads[0]
         return grad.reshape(self.count, -1)
 
     def scale_grad(self, coefficient: torch.Tensor) -> None:
@@ -103,6 +103,30 @@ class _Slot:
         else:
             grad = self.leaves[0].grad
             grad.mul_(coefficient.reshape(self.count, *([1] * (grad.dim() - 1))))  # type: ignore[union-attr]
+
+
+def _check_lockstep(learners: list[DQN]) -> None:
+    """Raise, naming the learner, unless ``learners`` can step in lockstep as one batch."""
+    if not learners:
+        raise ValueError("a batch needs at least one learner; got none")
+    first = learners[0]
+    for index, learner in enumerate(learners):
+        if not isinstance(learner, DQN):
+            raise ValueError(f"learner {index} is {type(learner).__name__}, not a DQN")
+        for name in ("config", "num_timesteps", "num_gradient_steps"):
+            if getattr(learner, name) != getattr(first, name):
+                raise ValueError(
+                    f"learner {index}'s {name} ({getattr(learner, name)!r}) differs from "
+                    f"learner 0's ({getattr(first, name)!r}); a batch steps in lockstep"
+                )
+        for name in ("observation_space", "action_space"):
+            if getattr(learner.env, name) != getattr(first.env, name):
+                raise ValueError(f"learner {index}'s env has another {name}")
+    if len({id(learner.env.unwrapped) for learner in learners}) < len(learners):
+        raise ValueError("every learner of a batch needs its own env; two share one")
+    reason = batch_refusal(first.config, first.env.observation_space, first.env.action_space)
+    if reason is not None:
+        raise ValueError(f"BatchedDQN cannot batch {reason}; run these seeds one by one")
 
 
 class BatchedDQN:
@@ -153,26 +177,8 @@ class BatchedDQN:
 
     # -- construction ---------------------------------------------------------------------
     def _adopt(self, learners: list[DQN]) -> None:
-        if not learners:
-            raise ValueError("a batch needs at least one learner; got none")
+        _check_lockstep(learners)
         first = learners[0]
-        for index, learner in enumerate(learners):
-            if not isinstance(learner, DQN):
-                raise ValueError(f"learner {index} is {type(learner).__name__}, not a DQN")
-            for name in ("config", "num_timesteps", "num_gradient_steps"):
-                if getattr(learner, name) != getattr(first, name):
-                    raise ValueError(
-                        f"learner {index}'s {name} ({getattr(learner, name)!r}) differs from "
-                        f"learner 0's ({getattr(first, name)!r}); a batch steps in lockstep"
-                    )
-            for name in ("observation_space", "action_space"):
-                if getattr(learner.env, name) != getattr(first.env, name):
-                    raise ValueError(f"learner {index}'s env has another {name}")
-        if len({id(learner.env.unwrapped) for learner in learners}) < len(learners):
-            raise ValueError("every learner of a batch needs its own env; two share one")
-        reason = batch_refusal(first.config, first.env.observation_space, first.env.action_space)
-        if reason is not None:
-            raise ValueError(f"BatchedDQN cannot batch {reason}; run these seeds one by one")
         self.learners_: list[DQN] = learners
         self.config: DQNConfig = first.config
         self.num_timesteps = first.num_timesteps
@@ -276,8 +282,7 @@ class BatchedDQN:
         return [learner.seed for learner in self.learners_]
 
     def sync(self) -> None:
-        """Write the batch's state into its K learners: weights, target, Adam, replay, counts,
-        and the envs' states."""
+        """Write the batch's state into its K learners (weights, Adam, replay, envs, counts)."""
         if self.cartpoles is not None:
             self.cartpoles.write_back()
         with torch.no_grad():
