@@ -4,8 +4,8 @@
 same, so rl-zoo settings carry over unchanged (``DQNConfig(**zoo_settings)``); in particular
 ``target_update_interval`` counts environment steps, as in SB3. The defaults are rlcore's
 own; docs/deep.md tells how they were chosen. Every schedule (epsilon's decay, the step
-size's decay) is measured over ``horizon`` steps, fixed here, so no schedule depends on how
-a budget is split into ``learn`` calls.
+size's decay, prioritized replay's beta) is measured over ``horizon`` steps, fixed here, so
+no schedule depends on how a budget is split into ``learn`` calls.
 
 >>> DQNConfig(learning_rate=2.3e-3, net_arch=(256, 256)).net_arch
 (256, 256)
@@ -105,6 +105,15 @@ class DQNConfig:
     """The step size decays linearly to this over horizon steps (None: constant)."""
     check_finite: bool = True
     """Raise, naming the step, when a loss, Q-value or target is NaN or infinite."""
+    prioritized_replay: bool = False
+    """Proportional prioritized replay (Schaul et al., 2016): sample rows with P(i) ~ p_i^alpha,
+    p_i = |TD error| + eps, and weight the loss by the importance-sampling weights."""
+    prioritized_replay_alpha: float = 0.6
+    """alpha in [0, 1], how strongly priorities skew sampling; 0 is uniform (the paper: 0.6)."""
+    prioritized_replay_beta0: float = 0.4
+    """beta at step 0 in [0, 1], annealed linearly to 1 over horizon steps (the paper: 0.4)."""
+    prioritized_replay_eps: float = 1e-6
+    """eps > 0 added to |TD error| so that every row can be drawn (OpenAI Baselines: 1e-6)."""
 
     def __post_init__(self) -> None:
         check_choice(self.architecture, "architecture", ARCHITECTURES)
@@ -124,7 +133,10 @@ class DQNConfig:
             check_probability(getattr(self, name), name)
         if self.max_grad_norm is not None:
             check_number(self.max_grad_norm, "max_grad_norm", low=0.0)
-        _check_flags(self, "double", "check_finite")
+        _check_flags(self, "double", "check_finite", "prioritized_replay")
+        check_probability(self.prioritized_replay_alpha, "prioritized_replay_alpha")
+        check_probability(self.prioritized_replay_beta0, "prioritized_replay_beta0")
+        check_number(self.prioritized_replay_eps, "prioritized_replay_eps", low=0.0, low_open=True)
         object.__setattr__(self, "net_arch", check_sizes(self.net_arch, "net_arch"))
 
 

@@ -46,6 +46,15 @@ from rlcore.validation import check_discrete, check_env, check_seed
 __all__ = ["DQN"]
 
 
+def _prioritization(config: DQNConfig) -> dict[str, Any]:
+    """The replay buffer's keywords for prioritized replay, from the configuration."""
+    return {
+        "prioritized": config.prioritized_replay,
+        "alpha": config.prioritized_replay_alpha,
+        "eps": config.prioritized_replay_eps,
+    }
+
+
 class DQN(RecordsEpisodes):
     """Deep Q-learning (Mnih et al., 2015) in any of the chapter's network layouts.
 
@@ -105,6 +114,7 @@ class DQN(RecordsEpisodes):
             env.action_space,
             seed=replay_seed,
             memory_limit=memory_limit,
+            **_prioritization(config),
         )
         self._tensors = {
             name: torch.from_numpy(array) for name, array in self.replay_buffer.storage.items()
@@ -252,11 +262,19 @@ class DQN(RecordsEpisodes):
             )
 
     def _gradient_step(
-        self, observations: torch.Tensor, actions: torch.Tensor, targets: torch.Tensor
+        self,
+        observations: torch.Tensor,
+        actions: torch.Tensor,
+        targets: torch.Tensor,
+        weights: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """One Adam step on the loss of Q(s, a; theta) against y; (loss, mean Q), detached."""
+        """One Adam step on the loss of Q(s, a; theta) against y; (loss, Q(s, a)), detached.
+
+        With importance-sampling ``weights`` the loss is the mean of w_i loss_i; the Q-values
+        returned are those before the step.
+        """
         q = self.q_network.evaluate(observations, actions)
-        loss = self.loss_function(q, targets)
+        loss = self.loss_function(q, targets, weights)
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if self.config.max_grad_norm is not None:
@@ -264,7 +282,7 @@ class DQN(RecordsEpisodes):
                 self._parameters, self.config.max_grad_norm, foreach=True
             )
         self.optimizer.step()
-        return loss.detach(), q.detach().mean()
+        return loss.detach(), q.detach()
 
     def _train(self, gradient_steps: int) -> dict[str, float]:
         """``gradient_steps`` steps of Adam on fresh uniform batches; returns mean loss.
@@ -272,14 +290,17 @@ class DQN(RecordsEpisodes):
         The target network cannot change during a round (it syncs between environment
         steps), so all the round's batches are drawn in one call and, without double DQN,
         all its targets computed in one pass; each step then costs one forward and
-        backward pass.
+        backward pass. Prioritized replay draws each step's batch from the priorities as the
+        previous step left them (:meth:`_train_prioritized`).
         """
-        batch = self.config.batch_size
-        rows = torch.from_numpy(self.replay_buffer.sample_indices(gradient_steps * batch))
-        data = {name: tensor.index_select(0, rows) for name, tensor in self._tensors.items()}
         if self.learning_rate_schedule is not None:
             for group in self.optimizer.param_groups:
                 group["lr"] = self.learning_rate_schedule(self.num_timesteps)
+        if self.config.prioritized_replay:
+            return self._train_prioritized(gradient_steps)
+        batch = self.config.batch_size
+        rows = torch.from_numpy(self.replay_buffer.sample_indices(gradient_steps * batch))
+        data = {name: tensor.index_select(0, rows) for name, tensor in self._tensors.items()}
         targets = None if self.config.double else self._targets(data, slice(None))
         if targets is not None:
             self._check("target", targets, per=batch)
@@ -290,8 +311,42 @@ class DQN(RecordsEpisodes):
             if targets is None:
                 self._check("target", y, per=batch, offset=index)
             observations, actions = data["observations"][part], data["actions"][part]
-            losses[index], q_means[index] = self._gradient_step(observations, actions, y)
+            losses[index], q = self._gradient_step(observations, actions, y)
+            q_means[index] = q.mean()
         self._check("Q-value", q_means)
+        self._check("loss", losses)
+        self.num_gradient_steps += gradient_steps
+        return {"loss": float(losses.mean()), "q_mean": float(q_means.mean())}
+
+    @property
+    def prioritized_replay_beta(self) -> float:
+        """Prioritized replay's beta now: beta0 to 1, linearly over ``horizon`` steps."""
+        config = self.config
+        return Linear(config.prioritized_replay_beta0, 1.0, config.horizon)(self.num_timesteps)
+
+    def _train_prioritized(self, gradient_steps: int) -> dict[str, float]:
+        """Gradient steps of Algorithm 1 of Schaul et al. (2016), one batch drawn per step.
+
+        Each step draws n rows by priority, steps on the loss weighted by w_i, then sets
+        p_i = |delta_i| + eps from that step's TD errors delta_i = y_i - Q(s_i, a_i) (before
+        its update), so the next step draws from the priorities as they now stand.
+        """
+        buffer, batch = self.replay_buffer, self.config.batch_size
+        beta = self.prioritized_replay_beta
+        losses, q_means = torch.empty(gradient_steps), torch.empty(gradient_steps)
+        for index in range(gradient_steps):
+            rows = buffer.sample_indices(batch)
+            weights = torch.from_numpy(buffer.importance_weights(rows, beta))
+            selected = torch.from_numpy(rows)
+            data = {name: array.index_select(0, selected) for name, array in self._tensors.items()}
+            y = self._targets(data, slice(None))
+            self._check("target", y, per=batch, offset=index)
+            losses[index], q = self._gradient_step(
+                data["observations"], data["actions"], y, weights
+            )
+            self._check("Q-value", q, per=batch, offset=index)
+            q_means[index] = q.mean()
+            buffer.update_priorities(rows, (y - q).numpy())
         self._check("loss", losses)
         self.num_gradient_steps += gradient_steps
         return {"loss": float(losses.mean()), "q_mean": float(q_means.mean())}

@@ -4,38 +4,68 @@ Both compare Q(s_i, a_i; theta) with the TD targets
 
     y_i = r_i + gamma (1 - terminated_i) max_a' Q(s'_i, a'; theta_target)
 
-over a batch of n experiences. Shapes: ``q_values`` and ``targets`` (n,); a 0-d result.
+over a batch of n experiences, as the mean over the batch of each experience's loss; with
+``weights`` (prioritized replay's importance-sampling weights w_i), the mean of
+w_i * loss_i. Shapes: ``q_values``, ``targets`` and ``weights`` (n,); a 0-d result.
 
 >>> import torch
->>> squared_error(torch.tensor([1.0, 2.0]), torch.tensor([0.0, 4.0])).item()  # (1 + 4) / 2
+>>> q, y = torch.tensor([1.0, 2.0]), torch.tensor([0.0, 4.0])
+>>> squared_error(q, y).item()  # (1 + 4) / 2
 2.5
->>> huber(torch.tensor([1.0, 2.0]), torch.tensor([0.0, 4.0])).item()  # (0.5 + 1.5) / 2
+>>> huber(q, y).item()  # (0.5 + 1.5) / 2
 1.0
+>>> squared_error(q, y, torch.tensor([1.0, 0.5])).item()  # (1 x 1 + 0.5 x 4) / 2
+1.5
+>>> huber(q, y, torch.tensor([1.0, 0.5])).item()  # (1 x 0.5 + 0.5 x 1.5) / 2
+0.625
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from typing import Protocol
 
 import torch
 
-__all__ = ["LOSSES", "huber", "squared_error", "td_targets"]
+__all__ = ["LOSSES", "Loss", "huber", "squared_error", "td_targets"]
 
 
-def squared_error(q_values: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
+class Loss(Protocol):
+    """A loss of Q-values against targets, optionally weighted per experience."""
+
+    def __call__(
+        self, q_values: torch.Tensor, targets: torch.Tensor, weights: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """The (weighted) mean loss over the batch, 0-d."""
+        ...
+
+
+def squared_error(
+    q_values: torch.Tensor, targets: torch.Tensor, weights: torch.Tensor | None = None
+) -> torch.Tensor:
     """L(theta) = (1 / n) sum_i (y_i - Q(s_i, a_i; theta))^2, Definition 36 (no factor 1/2).
 
-    Reference: the chapter's Definition 36; Mnih et al. (2015), equation 2.
+    With weights: (1 / n) sum_i w_i (y_i - Q(s_i, a_i; theta))^2.
+
+    Reference: the chapter's Definition 36; Mnih et al. (2015), equation 2; Schaul et al.
+    (2016), Algorithm 1, for the weights.
     """
-    return torch.mean(torch.square(targets - q_values))
+    if weights is None:
+        return torch.mean(torch.square(targets - q_values))
+    return torch.mean(weights * torch.square(targets - q_values))
 
 
-def huber(q_values: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
+def huber(
+    q_values: torch.Tensor, targets: torch.Tensor, weights: torch.Tensor | None = None
+) -> torch.Tensor:
     """(1 / n) sum_i h(y_i - Q_i), h(x) = x^2 / 2 for |x| <= 1, |x| - 1/2 beyond.
 
-    The error clipping of Mnih et al. (2015) (Methods) and SB3's DQN loss (smooth L1).
+    With weights: (1 / n) sum_i w_i h(y_i - Q_i). The error clipping of Mnih et al. (2015)
+    (Methods) and SB3's DQN loss (smooth L1).
     """
-    return torch.nn.functional.smooth_l1_loss(q_values, targets)
+    if weights is None:
+        return torch.nn.functional.smooth_l1_loss(q_values, targets)
+    elementwise = torch.nn.functional.smooth_l1_loss(q_values, targets, reduction="none")
+    return torch.mean(weights * elementwise)
 
 
 def td_targets(
@@ -46,7 +76,7 @@ def td_targets(
 
 
 #: loss name -> function: the one table of losses.
-LOSSES: dict[str, Callable[[torch.Tensor, torch.Tensor], torch.Tensor]] = {
+LOSSES: dict[str, Loss] = {
     "squared": squared_error,
     "huber": huber,
 }

@@ -98,3 +98,15 @@ def test_restore_round_trip():
     copy.restore(buffer.state_arrays(), buffer.state_metadata())
     assert (copy.position, len(copy)) == (buffer.position, len(buffer))
     np.testing.assert_array_equal(copy.sample(5).observations, buffer.sample(5).observations)
+
+
+def test_uniform_batches_carry_their_rows_and_unit_weights():
+    buffer = filled(10, 25, seed=2)
+    batch = buffer.sample(16, beta=0.4)
+    np.testing.assert_array_equal(batch.observations, buffer.storage["observations"][batch.indices])
+    np.testing.assert_array_equal(batch.weights, np.ones(16, dtype=np.float32))
+    assert batch.weights.dtype == np.float32 and buffer.sum_tree is None
+    again = filled(10, 25, seed=2)  # the rows drawn are those sample_indices draws
+    np.testing.assert_array_equal(batch.indices, again.sample_indices(16))
+    assert "priorities" not in buffer.state_arrays()
+    assert "max_priority" not in buffer.state_metadata()
