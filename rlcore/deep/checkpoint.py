@@ -1,15 +1,18 @@
 """Checkpoints of the deep learners: everything needed to resume exactly, no code.
 
 One safetensors file (written atomically by :mod:`rlcore.saving`) holds the online and
-target weights, Adam's moment estimates and step counts, the replay window's filled rows,
-the learning curve and the actions of the episode in progress; its JSON metadata holds the
+target weights, Adam's moment estimates and step counts, the replay window's filled rows
+(with prioritized replay also their priorities p_i^alpha, ``replay/priorities``), the
+learning curve and the actions of the episode in progress; its JSON metadata holds the
 configuration (``{"seed": seed, **config_to_dict(config)}``), the env's registered id,
-counters and every generator's state (:mod:`rlcore.saving`'s one format); the schedules
-are the configuration's. Loading checks every array against the network and buffer the
-configuration builds, rebuilds the agent, copies the arrays in, and rebuilds the episode in
-progress by retaking its actions (:func:`rlcore.deep.loop.progress_from_dict`), so that
-training on continues exactly as a run that was never stopped (on the CPU with
-deterministic torch settings and the same thread count).
+counters, every generator's state and, with prioritized replay, the largest priority so far
+(:mod:`rlcore.saving`'s one format); the schedules are the configuration's. Loading checks
+every array against the network and buffer the configuration builds, rebuilds the agent,
+copies the arrays in (the priorities' sum-tree and min-tree are rebuilt from their leaves,
+the same trees bit for bit), and rebuilds the episode in progress by retaking its actions
+(:func:`rlcore.deep.loop.progress_from_dict`), so that training on continues exactly as a
+run that was never stopped (on the CPU with deterministic torch settings and the same
+thread count).
 """
 
 from __future__ import annotations

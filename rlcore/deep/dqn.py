@@ -2,7 +2,9 @@
 
 Each environment step stores (s, a, r, s', terminated) in the replay window; every
 ``train_freq`` steps (after ``learning_starts``) it takes ``gradient_steps`` steps of Adam
-on the loss of a fresh uniform batch of n experiences against the TD targets
+on the loss of a fresh batch of n experiences (uniform, or with ``prioritized_replay`` drawn
+by priority and weighted, Schaul et al. 2016: :mod:`rlcore.deep.replay`) against the TD
+targets
 
     y_i = r_i + gamma (1 - terminated_i) max_a' Q(s'_i, a'; theta_target)
 
@@ -285,7 +287,7 @@ class DQN(RecordsEpisodes):
         return loss.detach(), q.detach()
 
     def _train(self, gradient_steps: int) -> dict[str, float]:
-        """``gradient_steps`` steps of Adam on fresh uniform batches; returns mean loss.
+        """``gradient_steps`` steps of Adam on fresh batches; returns mean loss and Q.
 
         The target network cannot change during a round (it syncs between environment
         steps), so all the round's batches are drawn in one call and, without double DQN,
