@@ -102,6 +102,27 @@ def test_find_is_searchsorted_on_the_cumulative_sums(priorities, fractions):
     assert minimum.minimum == leaves.min()
 
 
+@settings(max_examples=60, deadline=None)
+@given(
+    priorities=st.lists(st.floats(1e-3, 1e3), min_size=1, max_size=200),
+    fractions=st.lists(st.floats(0.0, 1.0, exclude_max=True), min_size=1, max_size=30),
+)
+def test_find_agrees_with_searchsorted_on_random_float_priorities(priorities, fractions):
+    """Sums of floats round differently in a tree and in np.cumsum, so prefix sums within
+    1e-9 of the total of a boundary are left out; every other one must agree exactly."""
+    leaves = np.array(priorities)
+    tree = SumTree(len(leaves))
+    tree.update(np.arange(len(leaves)), leaves)
+    cumulative = np.cumsum(leaves)
+    assert tree.total == pytest.approx(cumulative[-1], rel=1e-12)
+    u = np.array(fractions) * cumulative[-1]
+    gaps = np.abs(u[:, None] - cumulative[None, :]).min(axis=1)
+    clear = gaps > 1e-9 * cumulative[-1]
+    expected = np.searchsorted(cumulative, u[clear], side="right")
+    np.testing.assert_array_equal(tree.find(u[clear]), expected)
+    assert (tree.find(u) < len(leaves)).all()  # never a padding leaf
+
+
 @settings(max_examples=30, deadline=None)
 @given(
     capacity=st.integers(1, 40),
