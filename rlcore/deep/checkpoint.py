@@ -10,6 +10,13 @@ configuration builds, rebuilds the agent, copies the arrays in, and rebuilds the
 progress by retaking its actions (:func:`rlcore.deep.loop.progress_from_dict`), so that
 training on continues exactly as a run that was never stopped (on the CPU with
 deterministic torch settings and the same thread count).
+
+A DQN on a vector env saves the same, less its sub-envs' episodes in progress: a vector env
+cannot step one sub-env alone to retake its actions, so those episodes (their transitions
+are in the replay window) are not rebuilt; the loaded learner starts new ones from
+:func:`rlcore.deep.loop.resumed_env_seed` at its next ``learn``. Its state holds a
+``vector`` entry (n, the autoreset mode, the vector counters and budget overshoots), and
+loading it needs ``env=`` a vector env of n sub-envs.
 """
 
 from __future__ import annotations
@@ -23,7 +30,7 @@ import torch
 
 from rlcore.configuration import config_from_dict, config_to_dict
 from rlcore.deep.config import DQNConfig
-from rlcore.deep.loop import progress_from_dict, progress_to_dict
+from rlcore.deep.loop import VectorProgress, progress_from_dict, progress_to_dict
 from rlcore.deep.networks import parameter_count
 from rlcore.deep.replay import DEFAULT_MEMORY_LIMIT
 from rlcore.envs import env_for_file
@@ -99,10 +106,15 @@ def save_dqn(agent: DQN, path: str | os.PathLike[str]) -> None:
     optimizer_arrays, groups = _optimizer_arrays(agent.optimizer)
     arrays.update(optimizer_arrays)
     arrays.update({f"replay/{k}": v for k, v in agent.replay_buffer.state_arrays().items()})
-    actions_dtype = agent.replay_buffer.storage["actions"].dtype
-    action_shape = agent.replay_buffer.storage["actions"].shape[1:]
-    actions = np.asarray(agent.progress.actions, dtype=actions_dtype).reshape(-1, *action_shape)
-    loop_arrays, episode = progress_to_dict(agent, actions)
+    if agent.vector:
+        loop_arrays, episode = _vector_to_dict(agent)
+    else:
+        actions_dtype = agent.replay_buffer.storage["actions"].dtype
+        action_shape = agent.replay_buffer.storage["actions"].shape[1:]
+        actions = np.asarray(agent.progress.actions, dtype=actions_dtype).reshape(
+            -1, *action_shape
+        )
+        loop_arrays, episode = progress_to_dict(agent, actions)
     arrays.update(loop_arrays)
     if agent.q_network.cem_generator is not None:
         arrays["rng/cem"] = agent.q_network.cem_generator.get_state().numpy().copy()
@@ -114,6 +126,8 @@ def save_dqn(agent: DQN, path: str | os.PathLike[str]) -> None:
         "explore_rng": generator_state(agent.explore_rng),
         "episode": episode,
     }
+    if agent.vector:
+        state["vector"] = state.pop("episode")
     config = {"seed": agent.seed, **config_to_dict(agent.config)}
     save_file(path, arrays, learner=type(agent).__name__, config=config, state=state,
               env=agent.env)
@@ -122,7 +136,7 @@ def save_dqn(agent: DQN, path: str | os.PathLike[str]) -> None:
 def load_dqn(
     cls: type[DQN],
     path: str | os.PathLike[str],
-    env: gym.Env[Any, Any] | None,
+    env: Any,
     memory_limit: int = DEFAULT_MEMORY_LIMIT,
 ) -> DQN:
     """Rebuild the DQN saved at ``path`` (see :func:`save_dqn`); runs no code from the file.
@@ -132,13 +146,19 @@ def load_dqn(
     weights the file holds (counted before they are built).
     """
     saved = load_file(path, learner=cls.__name__)
-    env = env_for_file(saved, env)
+    env = _vector_env_for_file(saved, env) if "vector" in saved.state or isinstance(
+        env, gym.vector.VectorEnv
+    ) else env_for_file(saved, env)
     with saved.reading():
         settings = dict(saved.config)
         seed = settings.pop("seed")
         config = config_from_dict(DQNConfig, settings, owner=cls.__name__)
+        vector = isinstance(env, gym.vector.VectorEnv)
         needed = parameter_count(
-            config.architecture, env.observation_space, env.action_space, config.net_arch
+            config.architecture,
+            env.single_observation_space if vector else env.observation_space,
+            env.single_action_space if vector else env.action_space,
+            config.net_arch,
         )
         held = sum(v.size for v in saved.arrays_under("online/").values())
         if held != needed:
@@ -162,4 +182,82 @@ def _restore(agent: DQN, saved: SavedFile) -> None:
     agent.num_timesteps = int(state["num_timesteps"])
     agent.num_gradient_steps = int(state["num_gradient_steps"])
     agent.explore_rng = generator_from_state(state["explore_rng"])
-    agent.progress = progress_from_dict(agent, saved.arrays, state["episode"])
+    if agent.vector:
+        _vector_from_dict(agent, saved.arrays, state["vector"])
+    else:
+        agent.progress = progress_from_dict(agent, saved.arrays, state["episode"])
+
+
+def _vector_to_dict(agent: DQN) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """The vector loop's part of a checkpoint: the learning curve and the counters."""
+    progress = agent.progress
+    arrays = {
+        "history/returns": np.asarray(progress.returns, dtype=np.float64),
+        "history/lengths": np.asarray(progress.lengths, dtype=np.int64),
+    }
+    metadata = {
+        "num_envs": agent.num_envs,
+        "autoreset_mode": agent.autoreset_mode.value,
+        "env_seeded": progress.env_seeded,
+        "overshoot": progress.overshoot,
+        "episode_overshoot": progress.episode_overshoot,
+        "num_vector_steps": agent.num_vector_steps,
+        "round_start": agent.round_start,
+    }
+    return arrays, metadata
+
+
+def _vector_from_dict(agent: DQN, arrays: dict[str, np.ndarray], metadata: dict[str, Any]) -> None:
+    returns = [float(x) for x in arrays["history/returns"]]
+    lengths = [int(x) for x in arrays["history/lengths"]]
+    if len(returns) != len(lengths):
+        raise ValueError("the saved learning curve's returns and lengths differ in length")
+    if metadata["autoreset_mode"] != agent.autoreset_mode.value:
+        raise ValueError(
+            f"it was saved with a vector env in autoreset mode {metadata['autoreset_mode']}; "
+            f"the given one is {agent.autoreset_mode.value}"
+        )
+    counters = {}
+    for name in ("overshoot", "episode_overshoot", "num_vector_steps", "round_start"):
+        value = metadata[name]
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise ValueError(f"the saved {name} must be a non-negative int; got {value!r}")
+        counters[name] = value
+    if not isinstance(metadata["env_seeded"], bool):
+        raise ValueError(
+            f"the saved env_seeded must be True or False; got {metadata['env_seeded']!r}"
+        )
+    agent.progress = VectorProgress(
+        num_envs=agent.num_envs,
+        returns=returns,
+        lengths=lengths,
+        env_seeded=metadata["env_seeded"],
+        overshoot=counters["overshoot"],
+        episode_overshoot=counters["episode_overshoot"],
+    )
+    agent.num_vector_steps = counters["num_vector_steps"]
+    agent.round_start = counters["round_start"]
+
+
+def _vector_env_for_file(saved: SavedFile, env: Any) -> Any:
+    """The vector env to load ``saved`` into: it must be one, of the saved number of sub-envs."""
+    vector = saved.state.get("vector")
+    if vector is None:
+        raise saved.error(
+            "it was saved with a single env, whose episode in progress a vector env cannot "
+            "continue; load it with a gymnasium.Env"
+        )
+    num_envs = vector.get("num_envs") if isinstance(vector, dict) else None
+    if not isinstance(env, gym.vector.VectorEnv):
+        raise saved.error(
+            f"it was saved with a vector env of {num_envs} sub-envs; pass env= a "
+            f"gymnasium.vector.VectorEnv of {num_envs} (e.g. gymnasium.make_vec(id, "
+            f"num_envs={num_envs})); got {env!r}"
+        )
+    if env.num_envs != num_envs:
+        raise saved.error(
+            f"it was saved with a vector env of {num_envs} sub-envs; the given one has "
+            f"{env.num_envs} (the training intervals are counted in vector steps of n)"
+        )
+    saved.check_spaces(env)
+    return env

@@ -35,7 +35,14 @@ import torch
 from rlcore.budget import Budget, RecordsEpisodes
 from rlcore.configuration import build_config
 from rlcore.deep.config import DQNConfig
-from rlcore.deep.loop import EpisodeProgress, greedy_policy, run_loop
+from rlcore.deep.loop import (
+    EpisodeProgress,
+    VectorProgress,
+    autoreset_mode,
+    greedy_policy,
+    run_loop,
+    run_vector_loop,
+)
 from rlcore.deep.losses import LOSSES, td_targets
 from rlcore.deep.networks import QNetwork, SharedQNetwork, build_q_network
 from rlcore.deep.replay import DEFAULT_MEMORY_LIMIT, ReplayBuffer
@@ -57,7 +64,9 @@ class DQN(RecordsEpisodes):
 
     Args:
         env: a Gymnasium env (Discrete or Box observations; Discrete actions, or Box
-            actions with ``architecture="state_action"`` or ``"per_state"``).
+            actions with ``architecture="state_action"`` or ``"per_state"``), or a
+            ``gymnasium.vector.VectorEnv`` of n such envs (see "Vectorized environments" in
+            docs/deep.md: steps count over all sub-envs, as in Stable-Baselines3).
         seed: fixes the whole run.
         config: a :class:`~rlcore.deep.config.DQNConfig` (None: its defaults).
         memory_limit: bytes the replay storage may take (refused above).
@@ -71,21 +80,38 @@ class DQN(RecordsEpisodes):
 
     """
 
-    progress: EpisodeProgress
-    """Where the loop stands (public; the checkpoint saves it)."""
+    progress: Any
+    """Where the loop stands (public; the checkpoint saves it): an
+    :class:`~rlcore.deep.loop.EpisodeProgress`, or a :class:`~rlcore.deep.loop.VectorProgress`
+    on a vector env."""
 
     def __init__(
         self,
-        env: gym.Env[Any, Any],
+        env: gym.Env[Any, Any] | gym.vector.VectorEnv[Any, Any, Any],
         *,
         seed: int = 0,
         config: DQNConfig | None = None,
         memory_limit: int = DEFAULT_MEMORY_LIMIT,
         **settings: Any,
     ) -> None:
-        check_env(env, "DQN")
+        self.vector = isinstance(env, gym.vector.VectorEnv)
+        """Whether ``env`` is a vector env (then ``num_envs`` sub-envs step at once)."""
+        self.observation_space: Any
+        """The observation space of one env (a vector env's single_observation_space)."""
+        self.action_space: Any
+        """The action space of one env (a vector env's single_action_space)."""
+        if isinstance(env, gym.vector.VectorEnv):
+            self.autoreset_mode = autoreset_mode(env, "DQN")
+            self.num_envs = int(env.num_envs)
+            self.observation_space = env.single_observation_space
+            self.action_space = env.single_action_space
+        else:
+            check_env(env, "DQN")
+            self.num_envs = 1
+            self.observation_space, self.action_space = env.observation_space, env.action_space
         self.config: DQNConfig = build_config(DQNConfig, config, settings, "DQN")
-        self.env, self.seed = env, check_seed(seed)
+        self.env: Any = env
+        self.seed = check_seed(seed)
         network_seed, _, explore_seed, replay_seed = spawn_seeds(self.seed, 4)  # 1: the env's
         config = self.config
         self.q_network = self._network(network_seed)
@@ -101,8 +127,8 @@ class DQN(RecordsEpisodes):
         self.loss_function = LOSSES[config.loss]
         self.replay_buffer = ReplayBuffer.for_spaces(
             config.buffer_size,
-            env.observation_space,
-            env.action_space,
+            self.observation_space,
+            self.action_space,
             seed=replay_seed,
             memory_limit=memory_limit,
         )
@@ -123,7 +149,11 @@ class DQN(RecordsEpisodes):
         )
         self.num_timesteps = 0
         self.num_gradient_steps = 0
-        self.progress = EpisodeProgress()
+        self.progress = VectorProgress(num_envs=self.num_envs) if self.vector else EpisodeProgress()
+        self.num_vector_steps = 0
+        """Vector steps that moved at least one sub-env (a vector env's train_freq counts them)."""
+        self.round_start = 0
+        """``num_timesteps`` when the vector loop's current training round began."""
         self._synced_at = 0  # gradient steps taken when the target was last a copy
         self._fast_q = (
             isinstance(self.q_network, SharedQNetwork) and not self.q_network.discrete_observations
@@ -133,15 +163,15 @@ class DQN(RecordsEpisodes):
     def _network(self, seed: int) -> QNetwork:
         return build_q_network(
             self.config.architecture,
-            self.env.observation_space,
-            self.env.action_space,
+            self.observation_space,
+            self.action_space,
             net_arch=self.config.net_arch,
             seed=seed,
         )
 
     # -- acting ---------------------------------------------------------------------------
     def _as_batch(self, observation: Any) -> torch.Tensor:
-        space = self.env.observation_space
+        space = self.observation_space
         if self.q_network.discrete_observations and not space.contains(observation):
             raise ValueError(
                 f"observation {observation!r} is outside the observation space {space}"
@@ -153,7 +183,7 @@ class DQN(RecordsEpisodes):
         """Q(s, .) of one observation, (A,) (Discrete action spaces)."""
         if not self.q_network.discrete_actions:
             raise ValueError(
-                f"q_values needs a Discrete action space; got {self.env.action_space} "
+                f"q_values needs a Discrete action space; got {self.action_space} "
                 "(use q_network.evaluate for given actions)"
             )
         if self._fast_q:
@@ -167,7 +197,7 @@ class DQN(RecordsEpisodes):
             return int(np.argmax(self.q_values(observation)))
         with torch.inference_mode():
             actions, _ = self.q_network.greedy(self._as_batch(observation))
-        return actions[0].numpy().reshape(self.env.action_space.shape)
+        return actions[0].numpy().reshape(self.action_space.shape)
 
     @property
     def gamma(self) -> float:
@@ -176,10 +206,10 @@ class DQN(RecordsEpisodes):
 
     def policy(self) -> np.ndarray:
         """The greedy action of every state, (S,) (Discrete observation spaces only)."""
-        return greedy_policy(self, self.env.observation_space)
+        return greedy_policy(self, self.observation_space)
 
     def _random_action(self) -> Any:
-        space = self.env.action_space
+        space = self.action_space
         if isinstance(space, gym.spaces.Discrete):
             return int(space.start) + int(self.explore_rng.integers(int(space.n)))
         box: Any = space
@@ -198,6 +228,53 @@ class DQN(RecordsEpisodes):
             return self._random_action()
         return self.predict(observation)
 
+    def act_batch(self, observations: np.ndarray, live: np.ndarray) -> np.ndarray:
+        """:meth:`act` for the ``live`` rows of a vector env's observations, (n, *action_shape).
+
+        Epsilon-greedy for each sub-env on its own: one uniform per live sub-env (in sub-env
+        order), then a random action for each that explores; the greedy actions of the rest
+        in one batched forward pass. Rows not ``live`` (sub-envs the env is resetting) get
+        the space's first action and draw nothing. With one sub-env this draws exactly what
+        :meth:`act` draws.
+        """
+        space = self.action_space
+        shape, dtype = self.replay_buffer.storage["actions"].shape[1:], space.dtype
+        first = space.start if isinstance(space, gym.spaces.Discrete) else np.clip(
+            0, space.low, space.high
+        )
+        actions = np.empty((len(live), *shape), dtype=dtype)
+        actions[...] = first
+        rows = np.flatnonzero(live)
+        if self.num_timesteps < self.config.learning_starts:
+            explore = np.ones(rows.size, dtype=bool)
+        else:
+            explore = self.explore_rng.random(rows.size) < self.exploration_rate
+        for row in rows[explore]:
+            actions[row] = self._random_action()
+        greedy = rows[~explore]
+        if greedy.size == 1:
+            actions[greedy[0]] = self.predict(observations[greedy[0]])
+        elif greedy.size:
+            actions[greedy] = self._greedy_actions(observations[greedy])
+        return actions
+
+    def _greedy_actions(self, observations: np.ndarray) -> np.ndarray:
+        """Arg max_a Q(s, a) of a batch of observations in one forward pass, (k, *action_shape)."""
+        space = self.observation_space
+        if self.q_network.discrete_observations:
+            for observation in observations:
+                if not space.contains(observation):
+                    raise ValueError(
+                        f"observation {observation!r} is outside the observation space {space}"
+                    )
+        dtype = self.replay_buffer.storage["observations"].dtype
+        batch = torch.from_numpy(np.ascontiguousarray(observations, dtype=dtype))
+        with torch.inference_mode():
+            if self.q_network.discrete_actions:
+                return (self.q_network(batch).argmax(dim=1) + int(self.action_space.start)).numpy()
+            actions, _ = self.q_network.greedy(batch)
+        return actions.numpy().reshape(len(observations), *self.action_space.shape)
+
     # -- learning -------------------------------------------------------------------------
     def update(
         self, observation: Any, action: Any, reward: float, next_observation: Any, terminated: bool
@@ -205,12 +282,13 @@ class DQN(RecordsEpisodes):
         """Store one experience, then train and sync the target when their intervals say.
 
         Returns ``loss`` and ``q_mean`` when a training round ran at this step, else {}.
+        A DQN on a vector env learns from whole vector steps (:meth:`update_batch`).
         """
-        space = self.env.action_space
-        if isinstance(space, gym.spaces.Discrete):
-            action = check_discrete(action, space, "action")
-        elif not space.contains(np.asarray(action, dtype=space.dtype)):
-            raise ValueError(f"action {action!r} is outside the action space {space}")
+        if self.vector:
+            raise ValueError(
+                "this DQN learns from a vector env: give it whole vector steps (update_batch)"
+            )
+        action = self._checked_action(action)
         if not math.isfinite(reward):
             raise ValueError(f"reward {reward!r} at step {self.num_timesteps + 1} is not finite")
         self.replay_buffer.add(observation, action, reward, next_observation, terminated)
@@ -222,6 +300,58 @@ class DQN(RecordsEpisodes):
             steps = config.train_freq if config.gradient_steps == -1 else config.gradient_steps
             return self._train(steps)
         return {}
+
+    def _checked_action(self, action: Any) -> Any:
+        space = self.action_space
+        if isinstance(space, gym.spaces.Discrete):
+            return check_discrete(action, space, "action")
+        if not space.contains(np.asarray(action, dtype=space.dtype)):
+            raise ValueError(f"action {action!r} is outside the action space {space}")
+        return action
+
+    def update_batch(
+        self,
+        observations: np.ndarray,
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        next_observations: np.ndarray,
+        terminated: np.ndarray,
+        stepped: np.ndarray,
+    ) -> dict[str, float]:
+        """Store one vector step's transitions (the rows ``stepped``), then sync and train.
+
+        With Stable-Baselines3's meanings for n sub-envs (docs/deep.md, "Vectorized
+        environments"): each stored transition counts one step of ``num_timesteps``; a
+        vector step that moved at least one sub-env counts one of ``num_vector_steps``; the
+        target is updated every ``max(target_update_interval // n, 1)`` vector steps; a
+        training round runs every ``train_freq`` vector steps once ``num_timesteps >
+        learning_starts``, of ``gradient_steps`` gradient steps (-1: as many as the round's
+        environment steps). With n = 1 this is :meth:`update` step for step.
+        """
+        rows = np.flatnonzero(stepped)
+        checked = [self._checked_action(actions[row]) for row in rows]
+        for row in rows:
+            if not math.isfinite(float(rewards[row])):
+                raise ValueError(
+                    f"reward {rewards[row]!r} of sub-env {row} after step {self.num_timesteps} "
+                    "is not finite"
+                )
+        for row, action in zip(rows, checked, strict=True):
+            self.replay_buffer.add(observations[row], action, float(rewards[row]),
+                                   next_observations[row], bool(terminated[row]))
+        if not rows.size:
+            return {}  # every sub-env was resetting: no step
+        self.num_timesteps += int(rows.size)
+        self.num_vector_steps += 1
+        config, count = self.config, self.num_vector_steps
+        if count % max(config.target_update_interval // self.num_envs, 1) == 0:
+            self._update_target()
+        if count % config.train_freq:
+            return {}
+        collected, self.round_start = self.num_timesteps - self.round_start, self.num_timesteps
+        if self.num_timesteps <= config.learning_starts:
+            return {}
+        return self._train(collected if config.gradient_steps == -1 else config.gradient_steps)
 
     def _update_target(self) -> None:
         """theta_target <- tau theta + (1 - tau) theta_target (a copy when tau = 1)."""
@@ -329,7 +459,11 @@ class DQN(RecordsEpisodes):
         ``callback(agent)`` runs before the first step and at the points of
         :class:`rlcore.budget.CallbackPoints`; returning False stops learning there.
         """
-        run_loop(self, Budget.of(total_steps, episodes), callback, progress)
+        budget = Budget.of(total_steps, episodes)
+        if self.vector:
+            run_vector_loop(self, budget, callback, progress)
+        else:
+            run_loop(self, budget, callback, progress)
         return self
 
     # -- saving ---------------------------------------------------------------------------
@@ -343,11 +477,14 @@ class DQN(RecordsEpisodes):
     def load(
         cls,
         path: str | os.PathLike[str],
-        env: gym.Env[Any, Any] | None = None,
+        env: gym.Env[Any, Any] | gym.vector.VectorEnv[Any, Any, Any] | None = None,
         *,
         memory_limit: int = DEFAULT_MEMORY_LIMIT,
     ) -> DQN:
         """Load a saved agent; without ``env``, the file's registered env id is made.
+
+        An agent saved on a vector env needs ``env=`` a vector env of as many sub-envs
+        (docs/deep.md says what resumes exactly then).
 
         ``memory_limit`` (the caller's, never the file's) bounds the replay window: a file
         asking for more is refused before anything is allocated.
@@ -358,7 +495,8 @@ class DQN(RecordsEpisodes):
 
     def __repr__(self) -> str:
         env = self.env.spec.id if self.env.spec else type(self.env).__name__
+        envs = f", num_envs={self.num_envs}" if self.vector else ""
         return (
-            f"DQN(env={env!r}, architecture={self.config.architecture!r}, "
+            f"DQN(env={env!r}{envs}, architecture={self.config.architecture!r}, "
             f"seed={self.seed}, num_timesteps={self.num_timesteps})"
         )

@@ -23,19 +23,27 @@ from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.vector import AutoresetMode
 from tqdm import tqdm
 
 from rlcore.budget import Budget, CallbackPoints, EpisodeRecord
-from rlcore.seeding import env_seed, generator_from_state, generator_state
+from rlcore.seeding import env_seed, generator_from_state, generator_state, spawn_seeds
 from rlcore.validation import check_discrete
 
 __all__ = [
     "EpisodeProgress",
     "LoopLearner",
+    "VectorLoopLearner",
+    "VectorProgress",
+    "VectorTransitions",
+    "autoreset_mode",
     "greedy_policy",
     "progress_from_dict",
     "progress_to_dict",
+    "resumed_env_seed",
     "run_loop",
+    "run_vector_loop",
+    "step_vector_env",
 ]
 
 
@@ -226,3 +234,246 @@ def progress_from_dict(
     if metadata["env_rng"] is not None:
         env.unwrapped.np_random = generator_from_state(metadata["env_rng"])
     return progress
+
+
+# -- vector envs ------------------------------------------------------------------------------
+@dataclass
+class VectorProgress(EpisodeRecord):
+    """Where the vector loop stands: each sub-env's episode in progress and the finished ones.
+
+    ``returns`` and ``lengths`` hold every finished episode of every sub-env, in the order
+    they finished (within one vector step, in sub-env order).
+    """
+
+    num_envs: int = 1
+    """n, the sub-envs of the vector env."""
+    observations: np.ndarray | None = None
+    """The current observation of each sub-env, (n, *observation_shape); None before a reset."""
+    resetting: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    """(n,) bool: the sub-envs whose next step is an autoreset (NEXT_STEP mode), no transition."""
+    episode_returns: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """(n,) the undiscounted reward of each sub-env's episode in progress so far."""
+    episode_lengths: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    """(n,) the steps of each sub-env's episode in progress so far."""
+    env_seeded: bool = False
+    """Whether the vector env has had its first reset, seeded with ``env_seed(learner.seed)``."""
+    overshoot: int = 0
+    """Steps the last call ran past its step budget; they count toward the next call's."""
+    episode_overshoot: int = 0
+    """Episodes the last call finished past its episode budget; likewise."""
+
+    def __post_init__(self) -> None:
+        n = self.num_envs
+        if self.resetting.size != n:
+            self.resetting = np.zeros(n, dtype=bool)
+        if self.episode_returns.size != n:
+            self.episode_returns = np.zeros(n)
+        if self.episode_lengths.size != n:
+            self.episode_lengths = np.zeros(n, dtype=np.int64)
+
+    def book(self, rewards: np.ndarray, stepped: np.ndarray, ended: np.ndarray) -> int:
+        """Add one vector step's rewards; record the episodes that ended; return how many."""
+        self.episode_returns[stepped] += rewards[stepped]
+        self.episode_lengths[stepped] += 1
+        finished = np.flatnonzero(ended)
+        for index in finished:
+            self.returns.append(float(self.episode_returns[index]))
+            self.lengths.append(int(self.episode_lengths[index]))
+        self.episode_returns[finished] = 0.0
+        self.episode_lengths[finished] = 0
+        return int(finished.size)
+
+
+@dataclass(frozen=True)
+class VectorTransitions:
+    """One vector step, sorted out: which sub-envs made a transition, and its s' and flags."""
+
+    stepped: np.ndarray
+    """(n,) bool: the sub-envs that took a real step (not an autoreset)."""
+    rewards: np.ndarray
+    """(n,) float64."""
+    next_observations: np.ndarray
+    """(n, ...) s' of each transition: the true final observation where an episode ended."""
+    terminated: np.ndarray
+    """(n,) bool (only where ``stepped``)."""
+    ended: np.ndarray
+    """(n,) bool: the sub-envs whose episode ended (terminated or truncated) at this step."""
+    observations: np.ndarray
+    """(n, ...) where each sub-env stands now: the first observation of a new episode for a
+    sub-env reset in this step (SAME_STEP, DISABLED), else s'."""
+    resetting: np.ndarray
+    """(n,) bool: the sub-envs the next step resets (NEXT_STEP: those that ended; else none)."""
+
+
+def autoreset_mode(env: Any, learner: str) -> AutoresetMode:
+    """The autoreset mode of a Gymnasium vector env (``metadata["autoreset_mode"]``), or raise.
+
+    All three modes of Gymnasium 1.x are handled (see :func:`step_vector_env`); an env that
+    does not say its mode is refused, since a wrong guess would silently join the last
+    observation of one episode to the first of the next.
+    """
+    if not isinstance(env, gym.vector.VectorEnv):
+        raise ValueError(
+            f"{learner} needs a gymnasium.Env or gymnasium.vector.VectorEnv; got {env!r}"
+        )
+    mode = env.metadata.get("autoreset_mode")
+    if mode is None:
+        raise ValueError(
+            f"{learner} needs the vector env {env!r} to say its autoreset mode in "
+            "metadata['autoreset_mode'] (a gymnasium.vector.AutoresetMode)"
+        )
+    try:
+        return AutoresetMode(mode)
+    except ValueError:
+        raise ValueError(
+            "the vector env's metadata['autoreset_mode'] must be a "
+            f"gymnasium.vector.AutoresetMode; got {mode!r}"
+        ) from None
+
+
+def step_vector_env(
+    env: Any, mode: AutoresetMode, resetting: np.ndarray, actions: np.ndarray
+) -> VectorTransitions:
+    """Step every sub-env once and sort the result out by the env's autoreset mode.
+
+    - NEXT_STEP (Gymnasium's default): a sub-env whose episode ended at the previous step is
+      reset by this one (its action ignored); that step is no transition and is not stored.
+    - SAME_STEP: an ended sub-env is reset in the same step; the true s' is
+      ``info["final_obs"][i]``.
+    - DISABLED: the loop resets the ended sub-envs itself, through
+      ``env.reset(options={"reset_mask": ended})`` (their generators continue).
+    """
+    observations, rewards, terminated, truncated, info = env.step(actions)
+    observations = np.array(observations, copy=True)
+    rewards = np.asarray(rewards, dtype=np.float64)
+    terminated, truncated = np.asarray(terminated, bool), np.asarray(truncated, bool)
+    stepped = ~resetting if mode == AutoresetMode.NEXT_STEP else np.ones_like(terminated)
+    if mode == AutoresetMode.NEXT_STEP and bool((terminated | truncated)[~stepped].any()):
+        raise ValueError("the vector env ended an episode at an autoreset step: is it NEXT_STEP?")
+    ended = stepped & (terminated | truncated)
+    next_observations, now = observations, observations
+    if mode == AutoresetMode.SAME_STEP and ended.any():
+        final, has_final = info.get("final_obs"), info.get("_final_obs")
+        if final is None or has_final is None or not bool(np.all(has_final[ended])):
+            raise ValueError(
+                "a SAME_STEP vector env must give the last observation of an ended episode "
+                "in info['final_obs']; it did not"
+            )
+        next_observations = observations.copy()
+        for index in np.flatnonzero(ended):
+            next_observations[index] = final[index]
+    elif mode == AutoresetMode.DISABLED and ended.any():
+        first, _ = env.reset(options={"reset_mask": ended.copy()})
+        now = observations.copy()
+        now[ended] = np.asarray(first)[ended]
+    after = ended.copy() if mode == AutoresetMode.NEXT_STEP else np.zeros_like(ended)
+    return VectorTransitions(
+        stepped, rewards, next_observations, terminated & stepped, ended, now, after
+    )
+
+
+def resumed_env_seed(seed: int, steps: int) -> int:
+    """The seed of a vector env's reset after a checkpoint: a child of (env_seed(seed), steps).
+
+    A loaded vector learner cannot rebuild its sub-envs' episodes in progress, so it starts
+    new ones from this seed: a function of the learner's seed and step count alone.
+    """
+    return spawn_seeds(np.random.SeedSequence(env_seed(seed), spawn_key=(steps,)), 1)[0]
+
+
+class VectorLoopLearner(Protocol):
+    """What :func:`run_vector_loop` needs of a learner on a vector env."""
+
+    env: Any
+    seed: int
+    num_timesteps: int
+    autoreset_mode: AutoresetMode
+    progress: VectorProgress
+
+    def act_batch(self, observations: np.ndarray, live: np.ndarray) -> np.ndarray:
+        """The actions of every sub-env (those not ``live`` are ignored by the env)."""
+
+    def update_batch(
+        self,
+        observations: np.ndarray,
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        next_observations: np.ndarray,
+        terminated: np.ndarray,
+        stepped: np.ndarray,
+    ) -> dict[str, float]:
+        """Learn from the transitions of one vector step (counts them in ``num_timesteps``)."""
+
+
+def begin_vector(learner: VectorLoopLearner) -> np.ndarray:
+    """Reset the vector env: with ``env_seed(seed)`` first, a :func:`resumed_env_seed` after a load.
+
+    Gymnasium's vector envs seed sub-env i with that seed + i.
+    """
+    progress = learner.progress
+    seed = (
+        resumed_env_seed(learner.seed, learner.num_timesteps)
+        if progress.env_seeded
+        else env_seed(learner.seed)
+    )
+    observations, _ = learner.env.reset(seed=seed)
+    progress.env_seeded = True
+    progress.observations = np.array(observations, copy=True)
+    progress.resetting[:] = False
+    progress.episode_returns[:] = 0.0
+    progress.episode_lengths[:] = 0
+    return progress.observations
+
+
+def _episode_point(points: CallbackPoints, old: int, new: int) -> bool:
+    every = points.every_episodes
+    return every is not None and new // every > old // every
+
+
+def run_vector_loop(
+    learner: VectorLoopLearner,
+    budget: Budget,
+    callback: Callable[[Any], bool | None] | None,
+    show_progress: bool,
+) -> None:
+    """Run ``learner`` on its vector env for ``budget`` (steps over all sub-envs, episodes).
+
+    A vector step takes up to n environment steps at once, so the call stops at the first
+    vector step that reaches the budget; the steps (episodes) it ran past count toward the
+    next call's budget, so ``learn(a); learn(b)`` runs what ``learn(a + b)`` runs.
+    ``callback(learner)`` runs before the first step and once after every vector step that
+    crosses one or more of its points; False stops there.
+    """
+    progress, mode, env = learner.progress, learner.autoreset_mode, learner.env
+    step_goal = None
+    if budget.total_steps is not None:
+        step_goal = learner.num_timesteps - progress.overshoot + budget.total_steps
+    episode_goal = None
+    if budget.episodes is not None:
+        episode_goal = len(progress.returns) - progress.episode_overshoot + budget.episodes
+    points = None if callback is None else CallbackPoints(callback)
+    stopped = callback is not None and callback(learner) is False
+    with tqdm(total=budget.total_steps, unit="step", disable=not show_progress) as bar:
+        while not stopped and (step_goal is None or learner.num_timesteps < step_goal) and (
+            episode_goal is None or len(progress.returns) < episode_goal
+        ):
+            observations = progress.observations
+            if observations is None:
+                observations = begin_vector(learner)
+            old_steps, old_episodes = learner.num_timesteps, len(progress.returns)
+            actions = learner.act_batch(observations, ~progress.resetting)
+            step = step_vector_env(env, mode, progress.resetting, actions)
+            learner.update_batch(observations, actions, step.rewards, step.next_observations,
+                                 step.terminated, step.stepped)
+            progress.book(step.rewards, step.stepped, step.ended)
+            progress.observations, progress.resetting = step.observations, step.resetting
+            bar.update(learner.num_timesteps - old_steps)
+            if points is not None and (
+                points.crossed(old_steps, learner.num_timesteps)
+                or _episode_point(points, old_episodes, len(progress.returns))
+            ):
+                stopped = callback(learner) is False  # type: ignore[misc]
+    progress.overshoot = 0 if step_goal is None else max(0, learner.num_timesteps - step_goal)
+    progress.episode_overshoot = (
+        0 if episode_goal is None else max(0, len(progress.returns) - episode_goal)
+    )

@@ -24,6 +24,16 @@ episode statistics and the learner's own arrays; JSON for the rest. ``config`` i
 sizes); ``state`` holds the counters and the env's and the actions' generator states, so a
 run saved between episodes and resumed equals one that never stopped. Loading runs no code
 and sizes the policy by the caller's env, never by the file.
+
+**Vector envs** (learners whose ``accepts_vector_env`` is True: REINFORCE). On a
+``gymnasium.vector.VectorEnv`` of n sub-envs :func:`run_vector_episodes` steps all of them
+at once, each sub-env's episode its own trajectory; ``num_timesteps`` counts the steps of
+every sub-env as they are taken, and the call stops at the first vector step at or after
+the step budget in which an episode ends (the whole-episode rule, which with n = 1 is the
+single env's loop step for step). Autoresets are sorted out by :func:`step_vector_env`. A
+file saved on a vector env holds everything but the sub-envs' episodes in progress, which a
+vector env cannot rebuild; the loaded learner starts new ones from
+:func:`resumed_env_seed`.
 """
 
 from __future__ import annotations
@@ -37,6 +47,7 @@ from typing import Any, ClassVar, Protocol, TypeVar
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.vector import AutoresetMode
 from scipy.signal import lfilter
 from tqdm import tqdm
 
@@ -60,10 +71,15 @@ __all__ = [
     "EpisodeLearner",
     "LoopProgress",
     "PolicySearchLearner",
+    "VectorEpisodeLearner",
+    "autoreset_mode",
     "discounted_returns",
     "rebuild_learner",
+    "resumed_env_seed",
     "run_episodes",
+    "run_vector_episodes",
     "save_learner",
+    "step_vector_env",
 ]
 
 Callback = Callable[[Any], Any]
@@ -93,19 +109,26 @@ class LoopProgress(EpisodeRecord):
     """Environment steps run in all calls (the learner's ``num_timesteps``)."""
     overshoot: int = 0
     """Steps the last call ran past its step budget; they count toward the next call's."""
+    episode_overshoot: int = 0
+    """On a vector env: episodes the last call finished past its episode budget (likewise)."""
     env_seeded: bool = False
     """Whether the env had its first reset, the one seeded with ``env_seed(seed)``."""
+    observations: np.ndarray | None = None
+    """On a vector env: each sub-env's current observation (n, ...); None before a reset."""
+    resetting: np.ndarray | None = None
+    """On a vector env: (n,) bool, the sub-envs whose next step is an autoreset (NEXT_STEP)."""
 
     @property
     def episodes(self) -> int:
         """Episodes finished in all calls."""
         return len(self.returns)
 
-    def record(self, episode_return: float, length: int) -> None:
-        """Book one finished episode."""
+    def record(self, episode_return: float, length: int, *, counted: bool = False) -> None:
+        """Book one finished episode (``counted``: its steps are in ``steps`` already)."""
         self.returns.append(float(episode_return))
         self.lengths.append(int(length))
-        self.steps += int(length)
+        if not counted:
+            self.steps += int(length)
 
 
 class EpisodeLearner(Protocol):
@@ -147,6 +170,211 @@ def run_episodes(
     progress.overshoot = 0 if step_goal is None else max(0, progress.steps - step_goal)
 
 
+# -- vector envs ----------------------------------------------------------------------------
+# The autoreset rules below are rlcore.deep.loop's, word for word (the learner packages may
+# not import one another); they belong in one module under rlcore.envs.
+class _SingleSpaces:
+    """A vector env's single observation and action spaces, for sizing a policy."""
+
+    def __init__(self, env: Any) -> None:
+        self.observation_space = env.single_observation_space
+        self.action_space = env.single_action_space
+
+
+@dataclass(frozen=True)
+class VectorTransitions:
+    """One vector step, sorted out: which sub-envs made a transition, and its s' and flags."""
+
+    stepped: np.ndarray
+    """(n,) bool: the sub-envs that took a real step (not an autoreset)."""
+    rewards: np.ndarray
+    """(n,) float64."""
+    next_observations: np.ndarray
+    """(n, ...) s' of each transition: the true final observation where an episode ended."""
+    terminated: np.ndarray
+    """(n,) bool (only where ``stepped``)."""
+    ended: np.ndarray
+    """(n,) bool: the sub-envs whose episode ended (terminated or truncated) at this step."""
+    observations: np.ndarray
+    """(n, ...) where each sub-env stands now: the first observation of a new episode for a
+    sub-env reset in this step (SAME_STEP, DISABLED), else s'."""
+    resetting: np.ndarray
+    """(n,) bool: the sub-envs the next step resets (NEXT_STEP: those that ended; else none)."""
+
+
+def autoreset_mode(env: Any, learner: str) -> AutoresetMode:
+    """The autoreset mode of a Gymnasium vector env (``metadata["autoreset_mode"]``), or raise.
+
+    All three modes of Gymnasium 1.x are handled (see :func:`step_vector_env`); an env that
+    does not say its mode is refused, since a wrong guess would silently join the last
+    observation of one episode to the first of the next.
+    """
+    if not isinstance(env, gym.vector.VectorEnv):
+        raise ValueError(
+            f"{learner} needs a gymnasium.Env or gymnasium.vector.VectorEnv; got {env!r}"
+        )
+    mode = env.metadata.get("autoreset_mode")
+    if mode is None:
+        raise ValueError(
+            f"{learner} needs the vector env {env!r} to say its autoreset mode in "
+            "metadata['autoreset_mode'] (a gymnasium.vector.AutoresetMode)"
+        )
+    try:
+        return AutoresetMode(mode)
+    except ValueError:
+        raise ValueError(
+            "the vector env's metadata['autoreset_mode'] must be a "
+            f"gymnasium.vector.AutoresetMode; got {mode!r}"
+        ) from None
+
+
+def step_vector_env(
+    env: Any, mode: AutoresetMode, resetting: np.ndarray, actions: np.ndarray
+) -> VectorTransitions:
+    """Step every sub-env once and sort the result out by the env's autoreset mode.
+
+    - NEXT_STEP (Gymnasium's default): a sub-env whose episode ended at the previous step is
+      reset by this one (its action ignored); that step is no transition and is not stored.
+    - SAME_STEP: an ended sub-env is reset in the same step; the true s' is
+      ``info["final_obs"][i]``.
+    - DISABLED: the loop resets the ended sub-envs itself, through
+      ``env.reset(options={"reset_mask": ended})`` (their generators continue).
+    """
+    observations, rewards, terminated, truncated, info = env.step(actions)
+    observations = np.array(observations, copy=True)
+    rewards = np.asarray(rewards, dtype=np.float64)
+    terminated, truncated = np.asarray(terminated, bool), np.asarray(truncated, bool)
+    stepped = ~resetting if mode == AutoresetMode.NEXT_STEP else np.ones_like(terminated)
+    if mode == AutoresetMode.NEXT_STEP and bool((terminated | truncated)[~stepped].any()):
+        raise ValueError("the vector env ended an episode at an autoreset step: is it NEXT_STEP?")
+    ended = stepped & (terminated | truncated)
+    next_observations, now = observations, observations
+    if mode == AutoresetMode.SAME_STEP and ended.any():
+        final, has_final = info.get("final_obs"), info.get("_final_obs")
+        if final is None or has_final is None or not bool(np.all(has_final[ended])):
+            raise ValueError(
+                "a SAME_STEP vector env must give the last observation of an ended episode "
+                "in info['final_obs']; it did not"
+            )
+        next_observations = observations.copy()
+        for index in np.flatnonzero(ended):
+            next_observations[index] = final[index]
+    elif mode == AutoresetMode.DISABLED and ended.any():
+        first, _ = env.reset(options={"reset_mask": ended.copy()})
+        now = observations.copy()
+        now[ended] = np.asarray(first)[ended]
+    after = ended.copy() if mode == AutoresetMode.NEXT_STEP else np.zeros_like(ended)
+    return VectorTransitions(
+        stepped, rewards, next_observations, terminated & stepped, ended, now, after
+    )
+
+
+def resumed_env_seed(seed: int, steps: int) -> int:
+    """The seed of a vector env's reset after a checkpoint: a child of (env_seed(seed), steps).
+
+    A loaded vector learner cannot rebuild its sub-envs' episodes in progress, so it starts
+    new ones from this seed: a function of the learner's seed and step count alone.
+    """
+    return spawn_seeds(np.random.SeedSequence(env_seed(seed), spawn_key=(steps,)), 1)[0]
+
+
+class VectorEpisodeLearner(Protocol):
+    """What :func:`run_vector_episodes` needs of a learner on a vector env."""
+
+    env: Any
+    seed: int
+    autoreset_mode: AutoresetMode | None
+
+    @property
+    def progress(self) -> LoopProgress:
+        """The loop's state (``steps`` counts every sub-env's steps as they are taken)."""
+
+    def act_batch(self, observations: np.ndarray, live: np.ndarray) -> np.ndarray:
+        """The actions of every sub-env (those not ``live`` are ignored by the env)."""
+
+    def env_actions(self, actions: np.ndarray) -> np.ndarray:
+        """The actions as the env takes them (clipped into a Box)."""
+
+    def update_batch(
+        self,
+        observations: np.ndarray,
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        ended: np.ndarray,
+        terminated: np.ndarray,
+        stepped: np.ndarray,
+    ) -> None:
+        """Extend each stepped sub-env's trajectory; learn from the episodes that ended."""
+
+
+def _begin_vector(learner: VectorEpisodeLearner) -> np.ndarray:
+    progress = learner.progress
+    seed = (
+        resumed_env_seed(learner.seed, progress.steps) if progress.env_seeded
+        else env_seed(learner.seed)
+    )
+    observations, _ = learner.env.reset(seed=seed)
+    progress.env_seeded = True
+    progress.observations = np.array(observations, copy=True)
+    progress.resetting = np.zeros(len(progress.observations), dtype=bool)
+    return progress.observations
+
+
+def run_vector_episodes(
+    learner: VectorEpisodeLearner,
+    budget: Budget,
+    callback: Callback | None = None,
+    show_progress: bool = False,
+) -> None:
+    """Step ``learner``'s vector env until ``budget`` is spent (see the module docstring).
+
+    The call stops after the first vector step at or after the step budget in which an
+    episode ends, or once ``episodes`` more have ended (several may end in one vector step:
+    the ones past the budget count toward the next call's). ``callback(learner)`` runs
+    before the first step and once at the end of each vector step in which an episode ended
+    after one of its points was reached.
+    """
+    progress, mode, env = learner.progress, learner.autoreset_mode, learner.env
+    assert mode is not None
+    step_goal = None
+    if budget.total_steps is not None:
+        step_goal = progress.steps - progress.overshoot + budget.total_steps
+    episode_goal = None
+    if budget.episodes is not None:
+        episode_goal = progress.episodes - progress.episode_overshoot + budget.episodes
+    points = CallbackPoints(callback) if callback is not None else None
+    stopped = callback is not None and callback(learner) is False
+    at_end, due = True, False  # a call starts where the last one stopped: at an episode end
+    with tqdm(total=budget.total_steps, unit="step", disable=not show_progress) as bar:
+        while not stopped and not (
+            step_goal is not None and progress.steps >= step_goal and at_end
+        ) and (episode_goal is None or progress.episodes < episode_goal):
+            observations, resetting = progress.observations, progress.resetting
+            if observations is None or resetting is None:
+                observations = _begin_vector(learner)
+                resetting = np.zeros(len(observations), dtype=bool)
+            old_steps, old_episodes = progress.steps, progress.episodes
+            actions = learner.act_batch(observations, ~resetting)
+            step = step_vector_env(env, mode, resetting, learner.env_actions(actions))
+            learner.update_batch(observations, actions, step.rewards, step.ended,
+                                 step.terminated, step.stepped)
+            progress.observations, progress.resetting = step.observations, step.resetting
+            bar.update(progress.steps - old_steps)
+            at_end = progress.episodes > old_episodes
+            if points is not None:
+                due = due or points.crossed(old_steps, progress.steps)
+                every = points.every_episodes
+                if at_end and (due or (
+                    every is not None and progress.episodes // every > old_episodes // every
+                )):
+                    due = False
+                    stopped = callback(learner) is False  # type: ignore[misc]
+    progress.overshoot = 0 if step_goal is None else max(0, progress.steps - step_goal)
+    progress.episode_overshoot = (
+        0 if episode_goal is None else max(0, progress.episodes - episode_goal)
+    )
+
+
 class PolicySearchLearner(RecordsEpisodes):
     """Acting, seeding and the episode statistics that both policy-search learners share.
 
@@ -159,12 +387,13 @@ class PolicySearchLearner(RecordsEpisodes):
 
     algorithm: ClassVar[str] = ""
     auto_policy: ClassVar[str] = "linear_softmax"  # what policy="auto" means for Box observations
+    accepts_vector_env: ClassVar[bool] = False  # whether it learns from a gymnasium VectorEnv
     config_class: ClassVar[type[Any]]
     config: Any
 
     def __init__(
         self,
-        env: gym.Env[Any, Any],
+        env: gym.Env[Any, Any] | gym.vector.VectorEnv[Any, Any, Any],
         policy: Any = None,
         *,
         seed: int = 0,
@@ -173,11 +402,20 @@ class PolicySearchLearner(RecordsEpisodes):
     ) -> None:
         name = type(self).__name__
         self.seed = check_seed(seed)
-        self.env = check_env(env, name)
+        self.vector = isinstance(env, gym.vector.VectorEnv)
+        """Whether ``env`` is a vector env of ``num_envs`` sub-envs."""
+        if self.vector and not self.accepts_vector_env:
+            raise ValueError(f"{name} learns from a gymnasium.Env, not a vector env; got {env!r}")
+        given: Any = env
+        self.env: Any = given if self.vector else check_env(given, name)
+        self.autoreset_mode = autoreset_mode(given, name) if self.vector else None
+        self.num_envs = int(given.num_envs) if self.vector else 1
+        self.spaces: Any = _SingleSpaces(given) if self.vector else given
+        """What sizes the policy (and a baseline): the env, or one sub-env's spaces."""
         config = build_config(self.config_class, config, settings, name)
         streams = spawn_seeds(self.seed, ACTION_CHILD + 1)
         self.policy = make_policy(
-            config.policy if policy is None else policy, env, seed=streams[POLICY_CHILD],
+            config.policy if policy is None else policy, self.spaces, seed=streams[POLICY_CHILD],
             auto=self.auto_policy,
         )
         registered = getattr(self.policy, "name", None)
@@ -186,6 +424,16 @@ class PolicySearchLearner(RecordsEpisodes):
         self.config = config
         self.action_rng = make_rng(streams[ACTION_CHILD])
         self.progress = LoopProgress()
+
+    @property
+    def action_space(self) -> Any:
+        """The action space of one env (a vector env's ``single_action_space``)."""
+        return self.env.single_action_space if self.vector else self.env.action_space
+
+    @property
+    def observation_space(self) -> Any:
+        """The observation space of one env (a vector env's ``single_observation_space``)."""
+        return self.env.single_observation_space if self.vector else self.env.observation_space
 
     @property
     def gamma(self) -> float:
@@ -214,10 +462,17 @@ class PolicySearchLearner(RecordsEpisodes):
 
     def env_action(self, action: Any) -> Any:
         """``action`` as the env takes it: clipped into a Box, an int for Discrete."""
-        space = self.env.action_space
+        space = self.action_space
         if isinstance(space, gym.spaces.Box):
             return np.clip(action, space.low, space.high).astype(space.dtype)
         return int(action)
+
+    def env_actions(self, actions: np.ndarray) -> np.ndarray:
+        """:meth:`env_action` for a vector env's actions, (n, ...)."""
+        space = self.action_space
+        if isinstance(space, gym.spaces.Box):
+            return np.clip(actions, space.low, space.high).astype(space.dtype)
+        return np.asarray(actions, dtype=np.int64)
 
     def reset_env(self) -> Any:
         """Start an episode: the env's first reset is seeded with ``env_seed(seed)``."""
@@ -227,8 +482,12 @@ class PolicySearchLearner(RecordsEpisodes):
         return observation
 
     def stream_states(self) -> dict[str, Any]:
-        """The env's and the actions' generator states (JSON), to come back to them."""
-        env_rng = self.env.unwrapped.np_random if self.progress.env_seeded else None
+        """The env's and the actions' generator states (JSON), to come back to them.
+
+        A vector env's generators are not read (its episodes in progress are not saved).
+        """
+        seeded = self.progress.env_seeded and not self.vector
+        env_rng = self.env.unwrapped.np_random if seeded else None
         return {
             "env_rng": None if env_rng is None else generator_state(env_rng),
             "action_rng": generator_state(self.action_rng),
@@ -278,6 +537,13 @@ def save_learner(
         "env_seeded": progress.env_seeded,
         **streams,
     }
+    if learner.vector:
+        assert learner.autoreset_mode is not None
+        loop_state["vector"] = {
+            "num_envs": learner.num_envs,
+            "autoreset_mode": learner.autoreset_mode.value,
+            "episode_overshoot": progress.episode_overshoot,
+        }
     save_file(path, {**common, **arrays}, learner=type(learner).__name__, config=config,
               state={**loop_state, **state}, env=learner.env)
 
@@ -331,17 +597,56 @@ def rebuild_learner(
     the env: a file whose policy has other sizes, or other parameters than it declares, is
     refused before the policy is built.
     """
-    env = env_for_file(saved, env)
+    vector = "vector" in saved.state or isinstance(env, gym.vector.VectorEnv)
+    env = _vector_env_for_file(saved, env) if vector else env_for_file(saved, env)
     settings = dict(saved.config)
     seed = settings.pop("seed")
     described = saved.state["policy"]
     parameters = saved.array("parameters", kind="f")
-    policy = _saved_policy(described["name"], described["config"], env, parameters)
+    spaces = _SingleSpaces(env) if vector else env
+    policy = _saved_policy(described["name"], described["config"], spaces, parameters)
     config = config_from_dict(cls.config_class, settings, owner=cls.__name__)
     learner = cls(env, policy, seed=seed, config=config)
     learner.config = config  # as saved (a policy named "auto" stays "auto")
     learner.progress = _saved_progress(saved)
-    if learner.progress.env_seeded:
+    if vector:
+        _check_vector_state(learner, saved.state["vector"])
+    elif learner.progress.env_seeded:
         env.unwrapped.np_random = generator_from_state(saved.state["env_rng"])
     learner.action_rng = generator_from_state(saved.state["action_rng"])
     return learner
+
+
+def _vector_env_for_file(saved: SavedFile, env: Any) -> Any:
+    """The vector env to load ``saved`` into: it must be one, of the saved number of sub-envs."""
+    vector = saved.state.get("vector")
+    if vector is None:
+        raise saved.error(
+            "it was saved with a single env; load it with a gymnasium.Env, not a vector env"
+        )
+    num_envs = vector.get("num_envs") if isinstance(vector, dict) else None
+    if not isinstance(env, gym.vector.VectorEnv):
+        raise saved.error(
+            f"it was saved with a vector env of {num_envs} sub-envs; pass env= a "
+            f"gymnasium.vector.VectorEnv of {num_envs} (e.g. gymnasium.make_vec(id, "
+            f"num_envs={num_envs})); got {env!r}"
+        )
+    if env.num_envs != num_envs:
+        raise saved.error(
+            f"it was saved with a vector env of {num_envs} sub-envs; the given one has "
+            f"{env.num_envs}"
+        )
+    saved.check_spaces(env)
+    return env
+
+
+def _check_vector_state(learner: PolicySearchLearner, vector: dict[str, Any]) -> None:
+    assert learner.autoreset_mode is not None
+    if vector["autoreset_mode"] != learner.autoreset_mode.value:
+        raise ValueError(
+            f"it was saved with a vector env in autoreset mode {vector['autoreset_mode']}; "
+            f"the given one is {learner.autoreset_mode.value}"
+        )
+    learner.progress.episode_overshoot = check_integer(
+        vector["episode_overshoot"], "episode_overshoot", minimum=0
+    )

@@ -11,6 +11,13 @@ the returns-to-go when ``normalize_returns`` (else 1). As is usual in practice, 
 gamma^t factor of the exact discounted gradient is left out. An episode cut by a time
 limit is treated as if it ended there (its reward-to-go counts no reward past the cut).
 
+On a ``gymnasium.vector.VectorEnv`` of n sub-envs the episodes are gathered in parallel,
+each sub-env's episode its own trajectory, and the batch fills with episodes in the order
+they end; the n policies' actions come from one batched forward pass
+(:func:`batch_probabilities`). An update made while other sub-envs' episodes are under way
+leaves their earlier steps drawn from the previous theta (docs/policy_search.md,
+"Vectorized environments").
+
 Reference: Williams (1992), "Simple statistical gradient-following algorithms for
 connectionist reinforcement learning"; Sutton and Barto (2018), section 13.3-13.4.
 """
@@ -34,13 +41,15 @@ from rlcore.policy_search.loop import (
     discounted_returns,
     rebuild_learner,
     run_episodes,
+    run_vector_episodes,
     save_learner,
 )
 from rlcore.policy_search.optimizers import OPTIMIZERS
+from rlcore.policy_search.policies import softmax
 from rlcore.saving import load_file
 from rlcore.validation import check_integer
 
-__all__ = ["Episode", "Reinforce", "reinforce_gradient"]
+__all__ = ["Episode", "Reinforce", "batch_probabilities", "reinforce_gradient"]
 
 
 @dataclass(frozen=True)
@@ -73,6 +82,33 @@ def reinforce_gradient(
     return gradient / max(len(episodes), 1)
 
 
+def batch_probabilities(policy: Any, observations: np.ndarray) -> np.ndarray | None:
+    """P(. | s; theta) of k observations in one forward pass, (k, A); None if not batchable.
+
+    A policy's own ``batch_probabilities`` is used where it has one; else the MLP softmax
+    (its documented layout: every layer's weight (out, in) then bias (out,), tanh between
+    layers) is run on NumPy views of its live torch weights, and the linear softmax as
+    Phi theta (theta (F, A)). Other policies (tabular softmax, Gaussian) return None and
+    are sampled one observation at a time.
+    """
+    own = getattr(policy, "batch_probabilities", None)
+    if own is not None:
+        return np.asarray(own(observations))
+    name = getattr(policy, "name", None)
+    if name == "mlp_softmax":
+        layers = [t.detach().numpy() for t in policy.torch_parameters()]
+        hidden = np.asarray(observations, dtype=np.float64).reshape(len(observations), -1)
+        for index in range(0, len(layers), 2):
+            hidden = hidden @ layers[index].T + layers[index + 1]
+            if index < len(layers) - 2:
+                hidden = np.tanh(hidden)
+        return softmax(hidden)
+    if name == "linear_softmax":
+        theta = policy.parameters.reshape(-1, policy.num_actions)
+        return softmax(policy.feature_matrix(observations) @ theta)
+    return None
+
+
 class Reinforce(PolicySearchLearner):
     """REINFORCE with reward-to-go, a baseline and return normalisation.
 
@@ -96,12 +132,13 @@ class Reinforce(PolicySearchLearner):
 
     algorithm: ClassVar[str] = "reinforce"
     auto_policy: ClassVar[str] = "mlp_softmax"
+    accepts_vector_env: ClassVar[bool] = True
     config_class: ClassVar[type[Any]] = ReinforceConfig
     config: ReinforceConfig
 
     def __init__(
         self,
-        env: gym.Env[Any, Any],
+        env: gym.Env[Any, Any] | gym.vector.VectorEnv[Any, Any, Any],
         policy: Any = None,
         *,
         seed: int = 0,
@@ -110,7 +147,7 @@ class Reinforce(PolicySearchLearner):
     ) -> None:
         super().__init__(env, policy, seed=seed, config=config, **settings)
         name = self.config.baseline
-        self.baseline = BASELINES[name](env) if name != "none" else None
+        self.baseline = BASELINES[name](self.spaces) if name != "none" else None
         size = np.asarray(self.policy.parameters).size
         self.optimizer = OPTIMIZERS[self.config.optimizer](
             size, learning_rate=self.config.learning_rate
@@ -120,6 +157,10 @@ class Reinforce(PolicySearchLearner):
         self.last_gradient = np.zeros(size)
         self.batch: list[Episode] = []  # finished episodes not yet learned from
         self._trajectory: tuple[list[Any], list[Any], list[float]] = ([], [], [])
+        # On a vector env: each sub-env's episode in progress (not saved).
+        self._trajectories: list[tuple[list[Any], list[Any], list[float]]] = [
+            ([], [], []) for _ in range(self.num_envs if self.vector else 0)
+        ]
 
     def update(
         self,
@@ -133,22 +174,84 @@ class Reinforce(PolicySearchLearner):
         """Store one step; at the episode's end, learn from the batch once it is full.
 
         Returns ``{}`` inside an episode, ``rollout/episode_return`` at its end and, after a
-        policy update, ``train/gradient_norm``.
+        policy update, ``train/gradient_norm``. A learner on a vector env learns from whole
+        vector steps (:meth:`update_batch`).
         """
+        if self.vector:
+            raise ValueError(
+                "this Reinforce learns from a vector env: give it whole vector steps (update_batch)"
+            )
         observations, actions, rewards = self._trajectory
         observations.append(observation)
         actions.append(action)
         rewards.append(float(reward))
         if not (terminated or truncated):
             return {}
-        episode = Episode(observations, actions, np.asarray(rewards, dtype=np.float64))
         self._trajectory = ([], [], [])
-        self.progress.record(float(episode.rewards.sum()), len(rewards))
+        return self._finish(Episode(observations, actions, np.asarray(rewards, dtype=np.float64)))
+
+    def _finish(self, episode: Episode, *, counted: bool = False) -> dict[str, float]:
+        """Book a finished episode; learn from the batch once it is full."""
+        self.progress.record(float(episode.rewards.sum()), episode.rewards.size, counted=counted)
         self.batch.append(episode)
         metrics = {"rollout/episode_return": self.episode_returns[-1]}
         if len(self.batch) >= self.config.episodes_per_update:
             metrics["train/gradient_norm"] = self._improve()
         return metrics
+
+    def act_batch(self, observations: np.ndarray, live: np.ndarray) -> np.ndarray:
+        """:meth:`act` for the ``live`` rows of a vector env's observations, in one forward pass.
+
+        One uniform of ``action_rng`` per live sub-env, in sub-env order, inverts each row's
+        cumulative distribution (what :meth:`act` does one at a time, so a single live row
+        draws exactly what :meth:`act` draws); rows not ``live`` get a placeholder action the
+        env ignores.
+        """
+        rows = np.flatnonzero(live)
+        space = self.action_space
+        shape = space.shape if isinstance(space, gym.spaces.Box) else ()
+        actions = np.zeros((len(live), *shape), dtype=np.float64 if shape else np.int64)
+        probabilities = None
+        if rows.size > 1:
+            probabilities = batch_probabilities(self.policy, observations[rows])
+        if probabilities is None:
+            for row in rows:
+                actions[row] = self.act(observations[row])
+            return actions
+        cumulative = np.cumsum(probabilities, axis=1)
+        draws = self.action_rng.random(rows.size) * cumulative[:, -1]
+        for index, row in enumerate(rows):
+            chosen = int(np.searchsorted(cumulative[index], draws[index], side="right"))
+            actions[row] = min(chosen, probabilities.shape[1] - 1)
+        return actions
+
+    def update_batch(
+        self,
+        observations: np.ndarray,
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        ended: np.ndarray,
+        terminated: np.ndarray,
+        stepped: np.ndarray,
+    ) -> None:
+        """Extend each stepped sub-env's trajectory by one step; learn from those that ended.
+
+        Every stepped sub-env counts one step of ``num_timesteps``; the episodes that ended
+        are booked in sub-env order, each learned from as :meth:`update` learns from one.
+        """
+        discrete = not isinstance(self.action_space, gym.spaces.Box)
+        rows = np.flatnonzero(stepped)
+        for row in rows:
+            trajectory = self._trajectories[row]
+            trajectory[0].append(observations[row])
+            trajectory[1].append(int(actions[row]) if discrete else actions[row])
+            trajectory[2].append(float(rewards[row]))
+        self.progress.steps += int(rows.size)
+        for row in np.flatnonzero(ended):
+            observed, taken, earned = self._trajectories[row]
+            self._trajectories[row] = ([], [], [])
+            self._finish(Episode(observed, taken, np.asarray(earned, dtype=np.float64)),
+                         counted=True)
 
     def _improve(self) -> float:
         """One ascent step on the batch's gradient; the baseline and scale learn after."""
@@ -194,7 +297,11 @@ class Reinforce(PolicySearchLearner):
         points (``every`` steps, ``every_episodes`` episodes) was reached; returning False
         stops.
         """
-        run_episodes(self, Budget.of(total_steps, episodes), callback, progress)
+        budget = Budget.of(total_steps, episodes)
+        if self.vector:
+            run_vector_episodes(self, budget, callback, progress)
+        else:
+            run_episodes(self, budget, callback, progress)
         return self
 
     def run_episode(self) -> None:
@@ -246,7 +353,7 @@ class Reinforce(PolicySearchLearner):
             learner.last_gradient = saved.array(
                 "last_gradient", shape=learner.last_gradient.shape, kind="f"
             ).copy()
-            learner.batch = _batch_from_arrays(saved.arrays, learner.env.action_space)
+            learner.batch = _batch_from_arrays(saved.arrays, learner.action_space)
         return learner
 
 
