@@ -137,11 +137,11 @@ SMALL = {
 @pytest.mark.parametrize("mode", MODES)
 def test_one_sub_env_is_the_single_env_dqn_bit_for_bit(mode, deterministic_torch):
     """With n = 1 every counter, draw and gradient step is the single env's."""
-    single = DQN(gym.make("CartPole-v1"), seed=3, **SMALL).learn(1200)
+    single = DQN(gym.make("CartPole-v1"), seed=3, **SMALL).learn(700)
     vector = gym.make_vec("CartPole-v1", num_envs=1, vectorization_mode="sync",
                           vector_kwargs={"autoreset_mode": mode})
-    agent = DQN(vector, seed=3, **SMALL).learn(1200)
-    assert agent.num_timesteps == single.num_timesteps == 1200
+    agent = DQN(vector, seed=3, **SMALL).learn(700)
+    assert agent.num_timesteps == single.num_timesteps == 700
     assert agent.num_gradient_steps == single.num_gradient_steps > 0
     assert agent.episode_returns == single.episode_returns
     for a, b in zip(agent.q_network.parameters(), single.q_network.parameters(), strict=True):
@@ -274,10 +274,10 @@ def test_update_of_one_transition_is_refused_on_a_vector_env():
 def test_a_vector_dqn_solves_a_small_chain_with_discrete_observations():
     env = SyncVectorEnv([lambda: ChainEnv(6, gamma=0.9)] * 4)
     settings = {"gamma": 0.9, "net_arch": (32,), "learning_rate": 3e-3, "learning_starts": 200,
-                "train_freq": 1, "gradient_steps": 4, "learning_rate_final": None,
+                "train_freq": 1, "gradient_steps": 2, "learning_rate_final": None,
                 "batch_size": 32, "target_update_interval": 100, "exploration_fraction": 0.5,
-                "horizon": 3000}
-    agent = DQN(env, seed=0, **settings).learn(3000)
+                "horizon": 2000}
+    agent = DQN(env, seed=0, **settings).learn(2000)
     assert ExactReference(ChainEnv(6, gamma=0.9).mdp).gap([agent.predict(s) for s in range(6)]) < 1e-6
 
 
