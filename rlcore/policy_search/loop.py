@@ -410,7 +410,8 @@ class PolicySearchLearner(RecordsEpisodes):
         self.env: Any = given if self.vector else check_env(given, name)
         self.autoreset_mode = autoreset_mode(given, name) if self.vector else None
         self.num_envs = int(given.num_envs) if self.vector else 1
-        self.spaces: Any = _SingleSpaces(given) if self.vector else given
+        spaces: Any = _SingleSpaces(given) if self.vector else given
+        self.spaces = spaces
         """What sizes the policy (and a baseline): the env, or one sub-env's spaces."""
         config = build_config(self.config_class, config, settings, name)
         streams = spawn_seeds(self.seed, ACTION_CHILD + 1)

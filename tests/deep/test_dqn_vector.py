@@ -278,7 +278,8 @@ def test_a_vector_dqn_solves_a_small_chain_with_discrete_observations():
                 "batch_size": 32, "target_update_interval": 100, "exploration_fraction": 0.5,
                 "horizon": 2000}
     agent = DQN(env, seed=0, **settings).learn(2000)
-    assert ExactReference(ChainEnv(6, gamma=0.9).mdp).gap([agent.predict(s) for s in range(6)]) < 1e-6
+    reference = ExactReference(ChainEnv(6, gamma=0.9).mdp)
+    assert reference.gap([agent.predict(s) for s in range(6)]) < 1e-6
 
 
 @pytest.mark.slow
