@@ -13,6 +13,14 @@ episode in progress, so a checkpoint taken mid-episode rebuilds the env exactly:
 from that state (or the seed, for the first episode) and retake the actions
 (:func:`progress_from_dict`). This needs an env whose randomness is its ``np_random``, as
 Gymnasium's own envs are.
+
+**Vector envs.** :func:`run_vector_loop` runs a learner on a ``gymnasium.vector.VectorEnv``
+of n sub-envs (:class:`VectorLoopLearner`: ``act_batch`` and ``update_batch``), its state a
+:class:`VectorProgress`. :func:`step_vector_env` sorts each vector step out by the env's
+autoreset mode (NEXT_STEP, SAME_STEP, DISABLED), so that no transition joins one episode's
+last observation to the next one's first. The first reset gets ``env_seed(learner.seed)``;
+the steps count over all sub-envs, and a call stops at the first vector step that reaches
+its budget, the steps past it counting toward the next call's.
 """
 
 from __future__ import annotations
