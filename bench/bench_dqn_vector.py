@@ -3,7 +3,8 @@
 Rows per seed, one torch thread each, interleaved so that drifting machine load hits every
 row: rlcore's DQN at rl-zoo's CartPole settings (Huber loss, as SB3) with one env and with
 4 envs (``gymnasium.make_vec(..., vectorization_mode="sync")``, as SB3's DummyVecEnv
-steps its envs), rlcore's defaults with one env and with 4, and SB3's DQN at the zoo
+steps its envs), rlcore's defaults with one env and with 4 (and with 4 and ``train_freq``
+divided by 4, for the single env's gradient steps per env step), and SB3's DQN at the zoo
 settings with ``n_envs=4``. Every run counts steps as SB3 does (environment steps over all
 sub-envs) and trains for the same budget; with n envs, ``train_freq`` and
 ``target_update_interval`` take SB3's meanings (docs/deep.md, "Vectorized environments").
@@ -96,6 +97,9 @@ def main() -> None:
         "rlcore defaults, 1 env": lambda seed: run_rlcore(seed, steps, 1, {}, args.vectorization),
         "rlcore defaults, 4 envs": lambda seed: run_rlcore(
             seed, steps, NUM_ENVS, {}, args.vectorization),
+        # train_freq / n: as many gradient steps per env step as the single env's defaults
+        "rlcore defaults tf=16, 4 envs": lambda seed: run_rlcore(
+            seed, steps, NUM_ENVS, {"train_freq": 16}, args.vectorization),
     }
     results: dict[str, list[tuple[int, float, float]]] = {label: [] for label in runners}
     for seed in range(seeds):
@@ -119,6 +123,7 @@ def main() -> None:
     print()
     for four, one in (("rlcore zoo, 4 envs", "rlcore zoo, 1 env"),
                       ("rlcore defaults, 4 envs", "rlcore defaults, 1 env"),
+                      ("rlcore defaults tf=16, 4 envs", "rlcore defaults, 1 env"),
                       ("rlcore zoo, 4 envs", "SB3 zoo, 4 envs")):
         print(f"steps/s, {four} / {one}: {medians[four] / medians[one]:.2f}x")
 

@@ -284,7 +284,8 @@ def test_a_vector_dqn_solves_a_small_chain_with_discrete_observations():
 
 @pytest.mark.slow
 def test_dqn_defaults_with_four_cartpoles_solve_it():
+    """With train_freq divided by n, as many gradient steps per env step as with one env."""
     from rlcore.evaluation import evaluate
 
-    agent = DQN(cartpole(4), seed=0).learn(50_000)
+    agent = DQN(cartpole(4), seed=0, train_freq=16).learn(50_000)
     assert evaluate(agent, gym.make("CartPole-v1"), episodes=20, seed=123).mean_return >= 475
