@@ -158,6 +158,13 @@ class DQN(RecordsEpisodes):
         self._fast_q = (
             isinstance(self.q_network, SharedQNetwork) and not self.q_network.discrete_observations
         )
+        # NumPy views of the live weights of a shared network's layers (batched acting).
+        body: Any = self.q_network.body if self._fast_q else []
+        self._numpy_layers = [
+            (layer.weight.detach().numpy(), layer.bias.detach().numpy())
+            for layer in body
+            if isinstance(layer, torch.nn.Linear)
+        ]
 
     # -- construction ---------------------------------------------------------------------
     def _network(self, seed: int) -> QNetwork:
@@ -259,7 +266,19 @@ class DQN(RecordsEpisodes):
         return actions
 
     def _greedy_actions(self, observations: np.ndarray) -> np.ndarray:
-        """Arg max_a Q(s, a) of a batch of observations in one forward pass, (k, *action_shape)."""
+        """Arg max_a Q(s, a) of a batch of observations in one forward pass, (k, *action_shape).
+
+        A shared network on Box observations runs in NumPy on views of its live weights (the
+        arithmetic of its forward pass, without torch's per-call overhead), as acting on one
+        env does.
+        """
+        if self._numpy_layers:
+            hidden = np.asarray(observations, dtype=np.float32).reshape(len(observations), -1)
+            for index, (weight, bias) in enumerate(self._numpy_layers):
+                hidden = hidden @ weight.T + bias
+                if index < len(self._numpy_layers) - 1:
+                    hidden = np.maximum(hidden, 0.0)
+            return np.argmax(hidden, axis=1) + int(self.action_space.start)
         space = self.observation_space
         if self.q_network.discrete_observations:
             for observation in observations:
