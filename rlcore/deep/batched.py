@@ -11,7 +11,7 @@ seed; the K greedy actions of a step in one batched NumPy product.
 
 Each seed is a real independent run, and the same run as ``DQN(env, seed=s).learn(n)``: the
 K batched products give, slice by slice, exactly the floats of one network's products
-(checked by tests/deep/test_batched.py on every layer of the forward and backward pass),
+(checked by tests/deep/test_batched_dqn.py on every layer of the forward and backward pass),
 every generator is consumed as the single learner consumes it, and the K envs are stepped
 side by side, each exactly as :func:`rlcore.deep.loop.run_loop` steps its env. So seed k of
 a batch is bit-identical to seed k run alone: weights, optimizer state, replay window,
@@ -113,6 +113,9 @@ def _check_lockstep(learners: list[DQN]) -> None:
     for index, learner in enumerate(learners):
         if not isinstance(learner, DQN):
             raise ValueError(f"learner {index} is {type(learner).__name__}, not a DQN")
+        if learner.vector:
+            raise ValueError(f"learner {index} learns from a vector env; a batch's seeds step "
+                             "one env each")  # fmt: skip
         for name in ("config", "num_timesteps", "num_gradient_steps"):
             if getattr(learner, name) != getattr(first, name):
                 raise ValueError(

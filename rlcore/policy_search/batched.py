@@ -10,7 +10,7 @@ by one. When a seed's episode ends, that seed learns from it exactly as alone (i
 ``update``), before its next episode starts.
 
 Each seed is the run ``Reinforce(env, seed=s).learn(n)`` gives, bit for bit (a row of the
-batched product is the single product's floats; tests/policy_search/test_batched.py checks
+batched product is the single product's floats; tests/policy_search/test_batched_reinforce.py checks
 policies, optimizer, learning curves and envs): same seed, same result, whatever its
 batch-mates. A seed's learner is an ordinary Reinforce at every moment (it can be saved,
 loaded and trained on alone), and :meth:`BatchedReinforce.from_learners` batches loaded
@@ -47,6 +47,8 @@ def reinforce_batch_refusal(learner: Any) -> str | None:
 
     if not isinstance(learner, Reinforce):
         return f"{type(learner).__name__} is not Reinforce"
+    if learner.vector:
+        return "it learns from a vector env (a batch's seeds step one env each)"
     if not isinstance(learner.policy, MLPSoftmaxPolicy):
         return f"policy {type(learner.policy).__name__} (only the MLP softmax is batched)"
     return None

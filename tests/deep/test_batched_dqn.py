@@ -143,6 +143,9 @@ def test_learners_that_cannot_step_together_are_refused():
         BatchedDQN.from_learners([a, ahead])
     with pytest.raises(ValueError, match="make_env must be"):
         BatchedDQN(3, [0])
+    vector = DQN(gym.make_vec("CartPole-v1", num_envs=2, vectorization_mode="sync"), **SMALL)
+    with pytest.raises(ValueError, match="learner 0 learns from a vector env"):
+        BatchedDQN.from_learners([vector])
     with pytest.raises(ValueError, match="total_steps"):
         BatchedDQN(cartpole, [0], **SMALL).learn(-1)
 
