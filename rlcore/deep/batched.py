@@ -333,7 +333,7 @@ class BatchedDQN:
     def _actions(self, observations: list[Any]) -> list[int]:
         """Each seed's epsilon-greedy action, drawing from its own generator as DQN.act does."""
         config, learners = self.config, self.learners_
-        count = [int(learner.env.action_space.n) for learner in learners]  # type: ignore[attr-defined]
+        count = [int(learner.env.action_space.n) for learner in learners]
         if self.num_timesteps < config.learning_starts:
             return [int(lr.explore_rng.integers(n)) for lr, n in zip(learners, count, strict=True)]
         epsilon = learners[0].exploration(self.num_timesteps)
