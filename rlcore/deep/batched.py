@@ -7,18 +7,22 @@ learners (each with its own network initialisation, env, replay window, explorat
 replay generators) and steps them in lockstep: the K Q-networks as stacked parameters,
 weights (K, out, in), evaluated with batched matrix products; one Adam over the stacked
 parameters (Adam is elementwise, so it is K independent Adams); the gradient clipped per
-seed; the K greedy actions of a step in one batched NumPy product.
+seed; the K greedy actions of a step in one batched NumPy product; K CartPole envs stepped
+as one compiled computation (:class:`rlcore.envs.cartpoles.CartPoles`), other envs one by one.
 
-Each seed is a real independent run, and the same run as ``DQN(env, seed=s).learn(n)``: the
-K batched products give, slice by slice, exactly the floats of one network's products
-(checked by tests/deep/test_batched_dqn.py on every layer of the forward and backward pass),
-every generator is consumed as the single learner consumes it, and the K envs are stepped
-side by side, each exactly as :func:`rlcore.deep.loop.run_loop` steps its env. So seed k of
-a batch is bit-identical to seed k run alone: weights, optimizer state, replay window,
-learning curve and the env left behind. The envs are not one Gymnasium vector env: the
-numpy-vectorized CartPole draws every sub-env's resets from one generator (a seed's episodes
-would depend on its batch-mates), and an autoresetting vector env resets inside ``step``,
-before the env generator's state can be noted for an exact checkpoint.
+Each seed is a real independent run, and the same run as ``DQN(env, seed=s).learn(n)``: a
+slice of a batched product is, float for float, the product of one network (forward and
+backward); a parameter whose per-seed size is not a whole number of 16-float blocks is kept
+as K tensors, so that torch's vectorized kernels (fused Adam, lerp) treat each seed's
+numbers exactly as they treat one network's; reductions run per seed in the single
+learner's order; every generator is consumed as the single learner consumes it; and each
+env is stepped exactly as :func:`rlcore.deep.loop.run_loop` steps it. So seed k of a batch
+is bit-identical to seed k run alone: weights, optimizer state, replay window, learning
+curve and the env left behind (tests/deep/test_batched_dqn.py compares saved files). The
+envs are not one Gymnasium vector env: its numpy-vectorized CartPole draws every sub-env's
+resets from one generator (a seed's episodes would depend on its batch-mates), and an
+autoresetting vector env resets inside ``step``, before the env generator's state can be
+noted for an exact checkpoint.
 
 ``learners`` hands back the K seeds as ordinary DQN learners, brought up to date (weights,
 target, optimizer state, replay rows, counters): each can be saved, loaded and trained
