@@ -6,8 +6,12 @@ reaches 475, within a budget of 100,000 steps. rlcore runs with its defaults: fi
 differences with the linear softmax policy, REINFORCE with the MLP policy. PPO runs with
 rl-zoo's CartPole-v1 settings (8 envs, n_steps 32, batch_size 256, gae_lambda 0.8,
 gamma 0.98, n_epochs 20, ent_coef 0, learning_rate and clip_range linear from 1e-3 and 0.2).
-A second table shows how the cost of finite differences grows with the number of
-parameters: the linear policy (P = 10) against small MLPs.
+rlcore's learners then go on to the end of the budget, and a last table gives each one's
+final policy: a 20-episode greedy evaluation after the 100,000 steps (``rlcore.evaluation``'s
+``evaluate`` on a fresh env, first reset seeded with 20,000), and how many seeds end at 475
+or more (PPO stops at its first 475, as before). A second table shows how the cost of finite
+differences grows with the number of parameters: the linear policy (P = 10) against small
+MLPs.
 
 Usage: ``python bench/bench_policy_search.py [--seeds 5] [--quick]`` (one torch thread).
 """
@@ -26,12 +30,15 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from rlcore.evaluation import evaluate
 from rlcore.policy_search import FiniteDifference, MLPSoftmaxPolicy, Reinforce
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import print_table
 
 TARGET, EVERY, EPISODES = 475.0, 5_000, 10
+FINAL_EPISODES, FINAL_SEED = 20, 20_000
+Solved = tuple[int, int, float] | None
 
 
 def greedy_return(predict: Callable[[Any], Any], env: gym.Env[Any, Any]) -> float:
@@ -48,7 +55,11 @@ def greedy_return(predict: Callable[[Any], Any], env: gym.Env[Any, Any]) -> floa
 
 
 class Clock:
-    """Training time with the evaluations cut out; records the first evaluation >= 475."""
+    """Training time with the evaluations cut out; records the first evaluation >= 475.
+
+    ``check`` returns False once solved (PPO stops there); ``run_rlcore`` keeps learning to
+    the end of the budget instead, without further evaluations.
+    """
 
     def __init__(self) -> None:
         self.env = gym.make("CartPole-v1")
@@ -58,6 +69,8 @@ class Clock:
 
     def check(self, steps: int, episodes: int, predict: Callable[[Any], Any]) -> bool:
         """Evaluate when a multiple of 5,000 steps is passed; False once solved."""
+        if self.solved is not None:
+            return False
         if steps < self.next:
             return True
         self.training += time.perf_counter() - self.started
@@ -70,18 +83,20 @@ class Clock:
         return True
 
 
-def run_rlcore(learner: Any, budget: int) -> tuple[int, int, float] | None:
+def run_rlcore(learner: Any, budget: int) -> tuple[Solved, float]:
+    """(the first 475, as PPO's) and the final 20-episode greedy evaluation after ``budget``."""
     clock = Clock()
-    learner.learn(
-        budget,
-        callback=lambda current: clock.check(
-            current.num_timesteps, len(current.episode_returns), current.predict
-        ),
-    )
-    return clock.solved
+
+    def callback(current: Any) -> bool:
+        clock.check(current.num_timesteps, len(current.episode_returns), current.predict)
+        return True  # on to the end of the budget, to judge the final policy
+
+    learner.learn(budget, callback=callback)
+    final = evaluate(learner, gym.make("CartPole-v1"), episodes=FINAL_EPISODES, seed=FINAL_SEED)
+    return clock.solved, final.mean_return
 
 
-def run_ppo(seed: int, budget: int) -> tuple[int, int, float] | None:
+def run_ppo(seed: int, budget: int) -> tuple[Solved, float | None]:
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
@@ -110,10 +125,10 @@ def run_ppo(seed: int, budget: int) -> tuple[int, int, float] | None:
     )
     clock.started = time.perf_counter()
     model.learn(budget, callback=Evaluate())
-    return clock.solved
+    return clock.solved, None
 
 
-def methods(budget: int) -> dict[str, Callable[[int], tuple[int, int, float] | None]]:
+def methods(budget: int) -> dict[str, Callable[[int], tuple[Solved, float | None]]]:
     return {
         "finite differences (linear softmax)": lambda seed: run_rlcore(
             FiniteDifference(gym.make("CartPole-v1"), "linear_softmax", seed=seed), budget
@@ -125,7 +140,7 @@ def methods(budget: int) -> dict[str, Callable[[int], tuple[int, int, float] | N
     }
 
 
-def summary_row(name: str, results: list[tuple[int, int, float] | None]) -> list[Any]:
+def summary_row(name: str, results: list[Solved]) -> list[Any]:
     solved = [r for r in results if r is not None]
     row: list[Any] = [name, f"{len(solved)}/{len(results)}"]
     if not solved:
@@ -152,7 +167,7 @@ def scaling_rows(seeds: list[int], budget: int) -> list[list[Any]]:
         results = []
         for seed in seeds:
             learner = FiniteDifference(gym.make("CartPole-v1"), make(seed), seed=seed)
-            results.append(run_rlcore(learner, budget))
+            results.append(run_rlcore(learner, budget)[0])
         probe = FiniteDifference(env, make(0))
         row = summary_row(name, results)
         rows.append([row[0], probe.policy.num_parameters, probe.episodes_per_gradient, *row[1:]])
@@ -167,18 +182,27 @@ def main() -> None:
     torch.set_num_threads(1)
     seeds = list(range(1 if arguments.quick else arguments.seeds))
     budget = 30_000 if arguments.quick else 100_000
-    rows, summaries = [], []
+    rows, summaries, finals = [], [], []
     for name, run in methods(budget).items():
-        results = [run(seed) for seed in seeds]
+        runs = [run(seed) for seed in seeds]
+        results = [solved for solved, _ in runs]
         for seed, result in zip(seeds, results, strict=True):
             rows.append([name, seed, *(result if result else ("-", "-", "-"))])
         summaries.append(summary_row(name, results))
+        if all(final is not None for _, final in runs):
+            values = [float(final) for _, final in runs if final is not None]
+            finals.append([name, " / ".join(f"{value:g}" for value in values),
+                           f"{sum(value >= TARGET for value in values)}/{len(values)}"])
     print(f"CartPole-v1: first 10-episode greedy evaluation >= {TARGET:g} (every {EVERY} "
           f"steps, budget {budget} steps); training seconds exclude evaluations")
     print_table(["method", "seed", "steps", "episodes", "train s"], rows)
     print()
     print_table(["method", "solved", "median steps", "median episodes", "median train s"],
                 summaries)
+    print()
+    print(f"the final policy: {FINAL_EPISODES}-episode greedy evaluation after the {budget}-step "
+          f"budget (seeds {seeds[0]}-{seeds[-1]}; PPO stops at its first {TARGET:g})")
+    print_table(["method", "final per seed", f"final >= {TARGET:g}"], finals)
     print()
     print("finite differences: cost against the number of parameters P "
           "(forward differences, m = 2: (P + 1) * 2 episodes per gradient)")

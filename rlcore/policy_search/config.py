@@ -57,22 +57,30 @@ def _flag(value: object, name: str) -> None:
 
 @dataclass(frozen=True)
 class FiniteDifferenceConfig:
-    """Hyperparameters of :class:`~rlcore.policy_search.FiniteDifference` (Key Equation 48)."""
+    """Hyperparameters of :class:`~rlcore.policy_search.FiniteDifference` (Key Equation 48).
+
+    The defaults are chosen so that the policy after the budget is as good as the best one
+    the run passed through: with ``perturbation`` 0.5 and ``max_step`` 10 the step eta g is
+    the gradient's own size on most steps, which shrinks as the returns around theta level
+    off, and is exactly 0 once every perturbed return equals R(theta) (under common random
+    numbers, when every episode of the estimate runs to the time limit), so a solved policy
+    stays where it is. ``docs/policy_search.md`` has the measurements behind them.
+    """
 
     policy: PolicyName = "auto"
     """P(a | s; theta) by name; auto: linear softmax, tabular softmax or linear Gaussian."""
     step_size: float = 0.1
     """eta of theta <- theta + eta g."""
-    perturbation: float = 0.1
-    """epsilon > 0, the offset of each parameter in Key Equation 48."""
+    perturbation: float = 0.5
+    """epsilon > 0, the offset of each parameter in Key Equation 48 (a smoothing scale)."""
     episodes_per_estimate: int = 2
     """m, the episodes averaged for each return R(theta + offset)."""
     central: bool = False
     """Central differences (2 P m episodes per gradient) instead of forward ((P + 1) m)."""
     gamma: float = 0.99
     """The discount of the return R."""
-    max_step: float | None = 1.0
-    """The largest norm of one step eta g, a trust region (None: no cap)."""
+    max_step: float | None = 10.0
+    """The largest norm of one step eta g, a trust region for outsized gradients (None: no cap)."""
 
     def __post_init__(self) -> None:
         check_choice(self.policy, "policy", POLICY_NAMES)
