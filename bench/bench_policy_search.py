@@ -200,8 +200,9 @@ def main() -> None:
     print_table(["method", "solved", "median steps", "median episodes", "median train s"],
                 summaries)
     print()
+    which = f"seeds {seeds[0]} to {seeds[-1]}" if len(seeds) > 1 else f"seed {seeds[0]}"
     print(f"the final policy: {FINAL_EPISODES}-episode greedy evaluation after the {budget}-step "
-          f"budget (seeds {seeds[0]}-{seeds[-1]}; PPO stops at its first {TARGET:g})")
+          f"budget ({which}; PPO stops at its first {TARGET:g})")
     print_table(["method", "final per seed", f"final >= {TARGET:g}"], finals)
     print()
     print("finite differences: cost against the number of parameters P "

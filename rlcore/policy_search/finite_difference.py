@@ -96,7 +96,10 @@ class FiniteDifference(PolicySearchLearner):
     central difference), R the discounted return averaged over m episodes with common random
     numbers (see the module docstring); each step's norm is capped by ``max_step``. Shapes:
     theta (P,); one gradient costs ``episodes_per_gradient`` = (P + 1) m (forward) or
-    2 P m (central) episodes.
+    2 P m (central) episodes. Where every perturbed return equals R(theta) (on CartPole, every
+    episode of the estimate at the time limit), g is exactly 0 and theta stays: with the
+    defaults a solved policy stays solved. :meth:`predict` is the mode of the current theta,
+    ``policy.parameters``, the parameters the run ends with.
 
     Args:
         env: a Gymnasium env.
