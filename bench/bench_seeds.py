@@ -12,7 +12,12 @@ at 475 or more). Seed 0 of each batch is checked bit for bit against the seed al
 
     .venv/bin/python bench/bench_seeds.py              # 16 seeds (about 5 minutes quiet)
     .venv/bin/python bench/bench_seeds.py --quick      # 4 seeds, short budgets, smoke run
-    .venv/bin/python bench/bench_seeds.py --only dqn   # or --only reinforce
+    .venv/bin/python bench/bench_seeds.py --only dqn   # or --only reinforce, --only runner
+
+The ``runner`` rows run the 16 DQN seeds as a user does, through the experiment runner
+(``rlcore experiment``'s path: the process backend, one worker per core, one torch thread
+per worker, each worker a batch of the cell's seeds), against one seed through the same
+runner; their final evaluations are the runner's own (20 greedy episodes at the end).
 """
 
 from __future__ import annotations
@@ -108,6 +113,51 @@ def compare(label: str, alone: Any, batched: Any, seeds: list[int], steps: int,
     ]  # fmt: skip
 
 
+RUNNER_TOML = """
+[experiment]
+name = "bench-seeds"
+seeds = {seeds}
+
+[[grid]]
+name = "pole"
+env = {{ id = "CartPole-v1", label = "pole" }}
+budget = {{ steps = {steps} }}
+measure = {{ eval_every = {steps}, eval_episodes = 20, eval_max_steps = 500 }}
+[[grid.learner]]
+name = "dqn"
+"""
+
+
+def through_runner(seeds: int, steps: int) -> list[list[Any]]:
+    """One DQN seed and ``seeds`` seeds through the experiment runner (process backend)."""
+    import tempfile
+
+    from rlcore.experiments import ResultsStore, run_experiment
+    from rlcore.experiments.experiment_file import parse_experiment
+
+    rows = []
+    for count in (1, seeds):
+        with tempfile.TemporaryDirectory() as folder:
+            experiment = parse_experiment(RUNNER_TOML.format(seeds=count, steps=steps))
+            start = time.perf_counter()
+            result = run_experiment(experiment, folder, backend="process", progress=False)
+            seconds = time.perf_counter() - start
+            if not result.complete:
+                raise SystemExit(f"the runner left {result.failed} runs failed")
+            with ResultsStore(Path(folder) / "results.sqlite") as store:
+                finals = [store.metric_rows(run["id"], "eval/greedy_return")[-1][2]
+                          for run in store.runs()]  # fmt: skip
+        print(f"# DQN through the runner, {count} seeds: {seconds:.1f} s", flush=True)
+        rows.append([seconds, finals])
+    (one, one_finals), (many, finals) = rows
+    return [
+        ["DQN, runner, one seed", 1, steps, one, 1.0, f"{int(one_finals[0] >= SOLVED)}/1",
+         one_finals[0]],
+        [f"DQN, runner, {seeds} seeds", seeds, steps, many, many / one,
+         f"{sum(f >= SOLVED for f in finals)}/{seeds}", statistics.median(finals)],
+    ]  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="4 seeds, short budgets")
@@ -115,14 +165,14 @@ def main() -> None:
     parser.add_argument("--dqn-steps", type=int, default=None, help="DQN steps (50,000)")
     parser.add_argument("--reinforce-steps", type=int, default=None,
                         help="REINFORCE steps (100,000)")  # fmt: skip
-    parser.add_argument("--only", choices=["dqn", "reinforce"], action="append")
+    parser.add_argument("--only", choices=["dqn", "reinforce", "runner"], action="append")
     parser.add_argument("--check", action="store_true", help="check every seed alone too")
     args = parser.parse_args()
     torch.set_num_threads(1)
     seeds = list(range(args.seeds or (4 if args.quick else 16)))
     dqn_steps = args.dqn_steps or (3_000 if args.quick else 50_000)
     reinforce_steps = args.reinforce_steps or (5_000 if args.quick else 100_000)
-    chosen = args.only or ["dqn", "reinforce"]
+    chosen = args.only or ["dqn", "reinforce", "runner"]
     rows: list[list[Any]] = []
     if "dqn" in chosen:
         rows += compare(
@@ -138,6 +188,8 @@ def main() -> None:
             lambda seeds: BatchedReinforce(ENV_ID, seeds),
             seeds, reinforce_steps, args.check,
         )  # fmt: skip
+    if "runner" in chosen:
+        rows += through_runner(len(seeds), dqn_steps)
     print(f"\n{ENV_ID}, rlcore defaults, one torch thread, final = 20-episode greedy evaluation\n")
     print_table(["run", "seeds", "steps", "wall s", "x one seed", "final >= 475",
                  "median final"], rows)  # fmt: skip
