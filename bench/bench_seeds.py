@@ -34,6 +34,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_dqn import evaluate as dqn_evaluate
 from common import print_table
 
 from rlcore.deep import DQN, BatchedDQN
@@ -43,19 +44,9 @@ ENV_ID = "CartPole-v1"
 SOLVED = 475.0
 
 
-def evaluate(predict: Any, episodes: int = 20, seed: int = 20_000) -> float:
-    """Mean return of ``episodes`` greedy episodes on a fresh env (bench_dqn.py's final)."""
-    env = gym.make(ENV_ID)
-    returns = []
-    for episode in range(episodes):
-        observation, _ = env.reset(seed=seed + episode)
-        done, total = False, 0.0
-        while not done:
-            observation, reward, terminated, truncated, _ = env.step(predict(observation))
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
-    return float(np.mean(returns))
+def evaluate(predict: Any) -> float:
+    """The final evaluation of bench_dqn.py: 20 greedy episodes, seeds 20,000 on."""
+    return dqn_evaluate(predict, 20, 20_000)
 
 
 def same_dqn(first: DQN, second: DQN) -> bool:

@@ -17,7 +17,7 @@ thread count).
 A DQN on a vector env saves the same, less its sub-envs' episodes in progress: a vector env
 cannot step one sub-env alone to retake its actions, so those episodes (their transitions
 are in the replay window) are not rebuilt; the loaded learner starts new ones from
-:func:`rlcore.deep.loop.resumed_env_seed` at its next ``learn``. Its state holds a
+:func:`rlcore.envs.vector.resumed_env_seed` at its next ``learn``. Its state holds a
 ``vector`` entry (n, the autoreset mode, the vector counters and budget overshoots), and
 loading it needs ``env=`` a vector env of n sub-envs.
 """
