@@ -75,7 +75,7 @@ class DQNConfig:
     """k, the replay window (SB3: 1,000,000; the zoo's CartPole: 100,000)."""
     learning_starts: int = 1_000
     """Steps of uniformly random actions before the first gradient step (SB3: 100)."""
-    batch_size: int = 64
+    batch_size: int = 128
     """n, experiences per gradient step (SB3: 32; zoo: 64)."""
     tau: float = 1.0
     """Target update theta' <- tau theta + (1 - tau) theta'; 1 is a hard copy (SB3: 1)."""
