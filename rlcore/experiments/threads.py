@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import sys
 from collections.abc import Mapping
 
 from rlcore.validation import check_integer
@@ -67,8 +68,15 @@ def prepare_worker(requested: int | None = None) -> None:
     """In a fresh worker process, before torch is imported: torch will start on the chosen count.
 
     Sets ``OMP_NUM_THREADS``, which torch reads when it is imported, so that workers that
-    never run a deep learner never import torch.
+    never run a deep learner never import torch. A spawned worker re-imports the caller's
+    main module first, so torch may be imported already (a script that imports torch and
+    calls ``run_experiment``): then its threads are set directly, or every worker would run
+    torch's default of one thread per core and oversubscribe the machine.
     """
     count = chosen_threads(requested)
     if count is not None:
         os.environ["OMP_NUM_THREADS"] = str(count)
+        if "torch" in sys.modules:
+            from rlcore.deep.threads import set_torch_threads
+
+            set_torch_threads(count)

@@ -35,3 +35,20 @@ def test_a_process_worker_starts_torch_on_the_chosen_count(environ, expected):
     result = subprocess.run([sys.executable, "-c", code], env={**clean, **environ},
                             capture_output=True, text=True, check=True)
     assert int(result.stdout.split()[-1]) == expected
+
+
+@pytest.mark.skipif(importlib.util.find_spec("torch") is None, reason="needs torch")
+def test_a_worker_whose_main_module_imported_torch_still_gets_the_chosen_count():
+    # A spawned worker re-imports the caller's main module before its initializer runs: a
+    # script that imports torch has torch imported there already, on one thread per core.
+    code = (
+        "import torch\n"
+        "torch.set_num_threads(2)\n"
+        "from rlcore.experiments.runner import _start_worker\n"
+        "_start_worker(None)\n"
+        "print(torch.get_num_threads())\n"
+    )
+    clean = {k: v for k, v in os.environ.items() if k not in ("OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    result = subprocess.run([sys.executable, "-c", code], env=clean,
+                            capture_output=True, text=True, check=True)
+    assert int(result.stdout.split()[-1]) == 1
