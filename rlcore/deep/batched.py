@@ -66,36 +66,87 @@ __all__ = ["BatchedDQN", "batch_refusal"]
 #: to treat each seed's numbers as they treat one network's; other parameters are kept as K
 #: separate tensors.
 _BLOCK = 16
+#: Rows of a round's targets computed at once per seed: the products are row by row, so the
+#: chunks give the floats of one pass, without K x 4,096-row intermediates (tens of MB each,
+#: which the allocator maps and faults in afresh every round).
+_TARGET_ROWS = 1024
+#: Freed memory glibc's malloc keeps at the top of the heap (M_TOP_PAD), asked for once by
+#: :class:`BatchedDQN`: a batched gradient step allocates and frees some 5 MB, and with the
+#: default the heap is trimmed after every step and faulted in again (some 1,200 page
+#: faults a step, 40% of its time on this machine).
+_TOP_PAD = 64 * 2**20
+
+
+def _keep_freed_memory() -> None:
+    """Ask glibc's malloc (Linux) to keep :data:`_TOP_PAD` bytes of freed heap; else nothing."""
+    import ctypes
+    import ctypes.util
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc.mallopt(-2, _TOP_PAD)  # M_TOP_PAD
+    except (OSError, AttributeError):  # pragma: no cover - not glibc
+        return
 
 
 class _Slot:
-    """One parameter of the K networks: (K, *shape) as one stacked tensor, or K tensors.
+    """One parameter of the K networks: one stacked (K, ...) tensor, or K tensors.
 
-    ``leaves`` are what the optimizer steps; ``value()`` is the (K, *shape) tensor the
-    forward pass uses; ``seed(k)`` is seed k's part.
+    A weight (out, in) whose per-seed size is a whole number of blocks is stacked as
+    (K, in, out), contiguous, so the forward and backward products run on it without a
+    transposed copy (their floats are the single network's either way; Adam, elementwise,
+    sees every element in its vector loop in both layouts). Otherwise the parameter is kept
+    as K tensors in the learner's own layout. ``leaves`` are what the optimizer steps.
     """
 
-    def __init__(self, tensors: list[torch.Tensor], trained: bool) -> None:
+    def __init__(self, tensors: list[torch.Tensor], trained: bool, weight: bool) -> None:
         self.count = len(tensors)
         self.split = tensors[0].numel() % _BLOCK != 0
-        detached = [tensor.detach().clone().unsqueeze(0) for tensor in tensors]
-        self.leaves = detached if self.split else [torch.cat(detached)]
+        self.transposed = weight and not self.split
+        if self.transposed:
+            self.leaves = [torch.stack([t.detach().t() for t in tensors]).contiguous()]
+        else:
+            detached = [tensor.detach().clone().unsqueeze(0) for tensor in tensors]
+            self.leaves = detached if self.split else [torch.cat(detached)]
         for leaf in self.leaves:
             leaf.requires_grad_(trained)
 
     def value(self) -> torch.Tensor:
+        """(K, *shape) in the learner's layout, a view where possible."""
+        if self.transposed:
+            return self.leaves[0].transpose(1, 2)
         return torch.cat(self.leaves) if self.split else self.leaves[0]
 
+    def operand(self) -> torch.Tensor:
+        """A weight as the right operand of x @ W^T: (K, in, out)."""
+        return self.leaves[0] if self.transposed else self.value().transpose(1, 2)
+
     def seed(self, k: int) -> torch.Tensor:
-        return self.leaves[k][0] if self.split else self.leaves[0][k]
+        """Seed k's part, in the learner's layout."""
+        return self.value()[k] if not self.split else self.leaves[k][0]
 
     def leaf_of(self, k: int) -> tuple[torch.Tensor, int | None]:
         """(the leaf holding seed k, its index in the leaf, None for the whole leaf)."""
         return (self.leaves[k], None) if self.split else (self.leaves[0], k)
 
+    def to_leaf(self, tensor: torch.Tensor) -> torch.Tensor:
+        """One seed's tensor (the learner's layout) as a row of a leaf."""
+        leaf = self.leaves[0]
+        return tensor.t() if self.transposed else tensor.reshape(leaf.shape[1:])
+
+    def from_leaf(self, row: torch.Tensor, shape: torch.Size) -> torch.Tensor:
+        """A row of a leaf back in the learner's layout ``shape`` (a copy)."""
+        source = (row.t() if self.transposed else row).reshape(shape)
+        return source.clone(memory_format=torch.contiguous_format)
+
     def grad_rows(self) -> torch.Tensor:
-        """The gradient, one row per seed: (K, numel)."""
+        """The gradient, one row per seed in the learner's element order: (K, numel)."""
         grads: list[Any] = [leaf.grad for leaf in self.leaves]
+        if self.transposed:
+            return grads[0].transpose(1, 2).reshape(self.count, -1)  # the norm's order
         grad = torch.cat(grads) if self.split else grads[0]
         return grad.reshape(self.count, -1)
 
@@ -185,6 +236,7 @@ class BatchedDQN:
     # -- construction ---------------------------------------------------------------------
     def _adopt(self, learners: list[DQN]) -> None:
         _check_lockstep(learners)
+        _keep_freed_memory()
         first = learners[0]
         self.learners_: list[DQN] = learners
         self.config: DQNConfig = first.config
@@ -212,8 +264,9 @@ class BatchedDQN:
         layers = [self._linear_layers(network) for network in networks]
         slots = []
         for index in range(len(layers[0])):
-            slots.append(_Slot([net[index].weight for net in layers], trained))
-            slots.append(_Slot([net[index].bias.unsqueeze(0) for net in layers], trained))
+            slots.append(_Slot([net[index].weight for net in layers], trained, weight=True))
+            slots.append(_Slot([net[index].bias.unsqueeze(0) for net in layers], trained,
+                               weight=False))  # fmt: skip
         return slots
 
     def _stack_networks(self, learners: list[DQN]) -> None:
@@ -228,7 +281,7 @@ class BatchedDQN:
 
     def _refresh_numpy(self) -> None:
         """The acting loop's NumPy weights: (K, out, in) and (K, out, 1), views where stacked."""
-        values = [slot.value().detach().numpy() for slot in self.online]
+        values = [slot.value().detach().contiguous().numpy() for slot in self.online]
         self._numpy_layers = [
             (values[i], values[i + 1].transpose(0, 2, 1)) for i in range(0, len(values), 2)
         ]
@@ -255,7 +308,7 @@ class BatchedDQN:
                 self.optimizer.state[leaf] = {
                     "step": group[0]["step"].clone(),
                     **{
-                        name: torch.stack([e[name].reshape(leaf.shape[1:]) for e in group])
+                        name: torch.stack([slot.to_leaf(e[name]) for e in group]).contiguous()
                         for name in ("exp_avg", "exp_avg_sq")
                     },
                 }
@@ -318,7 +371,7 @@ class BatchedDQN:
             learner.optimizer.state[own] = {
                 "step": state["step"].clone(),
                 **{
-                    name: state[name][0 if row is None else row].reshape(own.shape).clone()
+                    name: slot.from_leaf(state[name][0 if row is None else row], own.shape)
                     for name in ("exp_avg", "exp_avg_sq")
                 },
             }
@@ -356,8 +409,7 @@ class BatchedDQN:
         """Q(s, .) of every seed's batch: (K, B, D) -> (K, B, A)."""
         last = len(slots) // 2 - 1
         for index in range(0, len(slots), 2):
-            weight, bias = slots[index].value(), slots[index + 1].value()
-            x = torch.baddbmm(bias, x, weight.transpose(1, 2))
+            x = torch.baddbmm(slots[index + 1].value(), x, slots[index].operand())
             if index // 2 < last:
                 x = torch.relu(x)
         return x
@@ -416,7 +468,12 @@ class BatchedDQN:
         if schedule is not None:
             for group in self.optimizer.param_groups:
                 group["lr"] = schedule(self.num_timesteps)
-        targets = None if self.config.double else self._targets(data, slice(None))
+        targets = None
+        if not self.config.double:  # the whole round's targets, in chunks of a few MB
+            rows = gradient_steps * batch
+            chunk = batch * max(1, _TARGET_ROWS // batch)
+            targets = torch.cat([self._targets(data, slice(start, start + chunk))
+                                 for start in range(0, rows, chunk)], dim=1)  # fmt: skip
         if targets is not None:
             self._check("target", targets, per=batch)
         losses = torch.empty(len(learners), gradient_steps)
