@@ -470,10 +470,10 @@ class BatchedDQN:
                 group["lr"] = schedule(self.num_timesteps)
         targets = None
         if not self.config.double:  # the whole round's targets, in chunks of a few MB
-            rows = gradient_steps * batch
+            total = gradient_steps * batch
             chunk = batch * max(1, _TARGET_ROWS // batch)
             targets = torch.cat([self._targets(data, slice(start, start + chunk))
-                                 for start in range(0, rows, chunk)], dim=1)  # fmt: skip
+                                 for start in range(0, total, chunk)], dim=1)  # fmt: skip
         if targets is not None:
             self._check("target", targets, per=batch)
         losses = torch.empty(len(learners), gradient_steps)
