@@ -37,6 +37,7 @@ from rlcore.deep.loop import VectorProgress, progress_from_dict, progress_to_dic
 from rlcore.deep.networks import parameter_count
 from rlcore.deep.replay import DEFAULT_MEMORY_LIMIT
 from rlcore.envs import env_for_file
+from rlcore.envs.vector import vector_env_for_file
 from rlcore.saving import SavedFile, load_file, save_file
 from rlcore.seeding import generator_from_state, generator_state
 
@@ -149,7 +150,7 @@ def load_dqn(
     weights the file holds (counted before they are built).
     """
     saved = load_file(path, learner=cls.__name__)
-    env = _vector_env_for_file(saved, env) if "vector" in saved.state or isinstance(
+    env = vector_env_for_file(saved, env) if "vector" in saved.state or isinstance(
         env, gym.vector.VectorEnv
     ) else env_for_file(saved, env)
     with saved.reading():
@@ -242,25 +243,3 @@ def _vector_from_dict(agent: DQN, arrays: dict[str, np.ndarray], metadata: dict[
     agent.round_start = counters["round_start"]
 
 
-def _vector_env_for_file(saved: SavedFile, env: Any) -> Any:
-    """The vector env to load ``saved`` into: it must be one, of the saved number of sub-envs."""
-    vector = saved.state.get("vector")
-    if vector is None:
-        raise saved.error(
-            "it was saved with a single env, whose episode in progress a vector env cannot "
-            "continue; load it with a gymnasium.Env"
-        )
-    num_envs = vector.get("num_envs") if isinstance(vector, dict) else None
-    if not isinstance(env, gym.vector.VectorEnv):
-        raise saved.error(
-            f"it was saved with a vector env of {num_envs} sub-envs; pass env= a "
-            f"gymnasium.vector.VectorEnv of {num_envs} (e.g. gymnasium.make_vec(id, "
-            f"num_envs={num_envs})); got {env!r}"
-        )
-    if env.num_envs != num_envs:
-        raise saved.error(
-            f"it was saved with a vector env of {num_envs} sub-envs; the given one has "
-            f"{env.num_envs} (the training intervals are counted in vector steps of n)"
-        )
-    saved.check_spaces(env)
-    return env

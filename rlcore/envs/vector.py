@@ -16,9 +16,16 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
+from rlcore.saving import SavedFile
 from rlcore.seeding import env_seed, spawn_seeds
 
-__all__ = ["VectorTransitions", "autoreset_mode", "resumed_env_seed", "step_vector_env"]
+__all__ = [
+    "VectorTransitions",
+    "autoreset_mode",
+    "resumed_env_seed",
+    "step_vector_env",
+    "vector_env_for_file",
+]
 
 
 @dataclass(frozen=True)
@@ -116,3 +123,27 @@ def resumed_env_seed(seed: int, steps: int) -> int:
     new ones from this seed: a function of the learner's seed and step count alone.
     """
     return spawn_seeds(np.random.SeedSequence(env_seed(seed), spawn_key=(steps,)), 1)[0]
+
+
+def vector_env_for_file(saved: SavedFile, env: Any) -> Any:
+    """The vector env to load ``saved`` into: it must be one, of the saved number of sub-envs."""
+    vector = saved.state.get("vector")
+    if vector is None:
+        raise saved.error(
+            "it was saved with a single env, whose episode in progress a vector env cannot "
+            "continue; load it with a gymnasium.Env"
+        )
+    num_envs = vector.get("num_envs") if isinstance(vector, dict) else None
+    if not isinstance(env, gym.vector.VectorEnv):
+        raise saved.error(
+            f"it was saved with a vector env of {num_envs} sub-envs; pass env= a "
+            f"gymnasium.vector.VectorEnv of {num_envs} (e.g. gymnasium.make_vec(id, "
+            f"num_envs={num_envs})); got {env!r}"
+        )
+    if env.num_envs != num_envs:
+        raise saved.error(
+            f"it was saved with a vector env of {num_envs} sub-envs; the given one has "
+            f"{env.num_envs} (the training intervals are counted in vector steps of n)"
+        )
+    saved.check_spaces(env)
+    return env

@@ -58,6 +58,7 @@ from rlcore.envs.vector import (
     autoreset_mode,
     resumed_env_seed,
     step_vector_env,
+    vector_env_for_file,
 )
 from rlcore.policy_search.policies import POLICIES, make_policy, policy_class
 from rlcore.saving import SavedFile, save_file
@@ -506,7 +507,7 @@ def rebuild_learner(
     refused before the policy is built.
     """
     vector = "vector" in saved.state or isinstance(env, gym.vector.VectorEnv)
-    env = _vector_env_for_file(saved, env) if vector else env_for_file(saved, env)
+    env = vector_env_for_file(saved, env) if vector else env_for_file(saved, env)
     settings = dict(saved.config)
     seed = settings.pop("seed")
     described = saved.state["policy"]
@@ -523,29 +524,6 @@ def rebuild_learner(
         env.unwrapped.np_random = generator_from_state(saved.state["env_rng"])
     learner.action_rng = generator_from_state(saved.state["action_rng"])
     return learner
-
-
-def _vector_env_for_file(saved: SavedFile, env: Any) -> Any:
-    """The vector env to load ``saved`` into: it must be one, of the saved number of sub-envs."""
-    vector = saved.state.get("vector")
-    if vector is None:
-        raise saved.error(
-            "it was saved with a single env; load it with a gymnasium.Env, not a vector env"
-        )
-    num_envs = vector.get("num_envs") if isinstance(vector, dict) else None
-    if not isinstance(env, gym.vector.VectorEnv):
-        raise saved.error(
-            f"it was saved with a vector env of {num_envs} sub-envs; pass env= a "
-            f"gymnasium.vector.VectorEnv of {num_envs} (e.g. gymnasium.make_vec(id, "
-            f"num_envs={num_envs})); got {env!r}"
-        )
-    if env.num_envs != num_envs:
-        raise saved.error(
-            f"it was saved with a vector env of {num_envs} sub-envs; the given one has "
-            f"{env.num_envs}"
-        )
-    saved.check_spaces(env)
-    return env
 
 
 def _check_vector_state(learner: PolicySearchLearner, vector: dict[str, Any]) -> None:
