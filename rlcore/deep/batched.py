@@ -49,27 +49,24 @@ import torch
 from tqdm import tqdm
 
 from rlcore.budget import Budget, CallbackPoints
+from rlcore.deep.adam import flush_subnormal_moments
 from rlcore.deep.config import DQNConfig, batch_refusal
 from rlcore.deep.dqn import DQN
 from rlcore.deep.loop import begin_episode
 from rlcore.deep.losses import td_targets
 from rlcore.deep.networks import SharedQNetwork
 from rlcore.deep.replay import DEFAULT_MEMORY_LIMIT, FIELDS
+from rlcore.deep.stacked import StackedMLP
 from rlcore.envs.cartpoles import CartPoles, cartpoles_refusal
 from rlcore.validation import check_integer
 
 __all__ = ["BatchedDQN", "batch_refusal"]
 
 
-#: A seed's share of a stacked parameter must be a whole number of these floats (a cache
-#: line, torch's vector width at most) for torch's vectorized CPU kernels (fused Adam, lerp)
-#: to treat each seed's numbers as they treat one network's; other parameters are kept as K
-#: separate tensors.
-_BLOCK = 16
 #: Rows of a round's targets computed at once per seed: the products are row by row, so the
 #: chunks give the floats of one pass, without K x 4,096-row intermediates (tens of MB each,
 #: which the allocator maps and faults in afresh every round).
-_TARGET_ROWS = 1024
+_TARGET_ROWS = 256
 #: Freed memory glibc's malloc keeps at the top of the heap (M_TOP_PAD), asked for once by
 #: :class:`BatchedDQN`: a batched gradient step allocates and frees some 5 MB, and with the
 #: default the heap is trimmed after every step and faulted in again (some 1,200 page
@@ -90,74 +87,6 @@ def _keep_freed_memory() -> None:
         libc.mallopt(-2, _TOP_PAD)  # M_TOP_PAD
     except (OSError, AttributeError):  # pragma: no cover - not glibc
         return
-
-
-class _Slot:
-    """One parameter of the K networks: one stacked (K, ...) tensor, or K tensors.
-
-    A weight (out, in) whose per-seed size is a whole number of blocks is stacked as
-    (K, in, out), contiguous, so the forward and backward products run on it without a
-    transposed copy (their floats are the single network's either way; Adam, elementwise,
-    sees every element in its vector loop in both layouts). Otherwise the parameter is kept
-    as K tensors in the learner's own layout. ``leaves`` are what the optimizer steps.
-    """
-
-    def __init__(self, tensors: list[torch.Tensor], trained: bool, weight: bool) -> None:
-        self.count = len(tensors)
-        self.split = tensors[0].numel() % _BLOCK != 0
-        self.transposed = weight and not self.split
-        if self.transposed:
-            self.leaves = [torch.stack([t.detach().t() for t in tensors]).contiguous()]
-        else:
-            detached = [tensor.detach().clone().unsqueeze(0) for tensor in tensors]
-            self.leaves = detached if self.split else [torch.cat(detached)]
-        for leaf in self.leaves:
-            leaf.requires_grad_(trained)
-
-    def value(self) -> torch.Tensor:
-        """(K, *shape) in the learner's layout, a view where possible."""
-        if self.transposed:
-            return self.leaves[0].transpose(1, 2)
-        return torch.cat(self.leaves) if self.split else self.leaves[0]
-
-    def operand(self) -> torch.Tensor:
-        """A weight as the right operand of x @ W^T: (K, in, out)."""
-        return self.leaves[0] if self.transposed else self.value().transpose(1, 2)
-
-    def seed(self, k: int) -> torch.Tensor:
-        """Seed k's part, in the learner's layout."""
-        return self.value()[k] if not self.split else self.leaves[k][0]
-
-    def leaf_of(self, k: int) -> tuple[torch.Tensor, int | None]:
-        """(the leaf holding seed k, its index in the leaf, None for the whole leaf)."""
-        return (self.leaves[k], None) if self.split else (self.leaves[0], k)
-
-    def to_leaf(self, tensor: torch.Tensor) -> torch.Tensor:
-        """One seed's tensor (the learner's layout) as a row of a leaf."""
-        leaf = self.leaves[0]
-        return tensor.t() if self.transposed else tensor.reshape(leaf.shape[1:])
-
-    def from_leaf(self, row: torch.Tensor, shape: torch.Size) -> torch.Tensor:
-        """A row of a leaf back in the learner's layout ``shape`` (a copy)."""
-        source = (row.t() if self.transposed else row).reshape(shape)
-        return source.clone(memory_format=torch.contiguous_format)
-
-    def grad_rows(self) -> torch.Tensor:
-        """The gradient, one row per seed in the learner's element order: (K, numel)."""
-        grads: list[Any] = [leaf.grad for leaf in self.leaves]
-        if self.transposed:
-            return grads[0].transpose(1, 2).reshape(self.count, -1)  # the norm's order
-        grad = torch.cat(grads) if self.split else grads[0]
-        return grad.reshape(self.count, -1)
-
-    def scale_grad(self, coefficient: torch.Tensor) -> None:
-        """Multiply seed k's gradient by ``coefficient[k]``."""
-        if self.split:
-            for k, leaf in enumerate(self.leaves):
-                leaf.grad.mul_(coefficient[k])  # type: ignore[union-attr]
-        else:
-            grad = self.leaves[0].grad
-            grad.mul_(coefficient.reshape(self.count, *([1] * (grad.dim() - 1))))  # type: ignore[union-attr]
 
 
 def _check_lockstep(learners: list[DQN]) -> None:
@@ -259,20 +188,13 @@ class BatchedDQN:
             raise ValueError("only the shared layout is batched")
         return [layer for layer in network.body if isinstance(layer, torch.nn.Linear)]
 
-    def _slots(self, networks: list[torch.nn.Module], trained: bool) -> list[_Slot]:
-        """The K networks' parameters, layer by layer (weight (out, in), bias (1, out))."""
-        layers = [self._linear_layers(network) for network in networks]
-        slots = []
-        for index in range(len(layers[0])):
-            slots.append(_Slot([net[index].weight for net in layers], trained, weight=True))
-            slots.append(_Slot([net[index].bias.unsqueeze(0) for net in layers], trained,
-                               weight=False))  # fmt: skip
-        return slots
+    def _stacked(self, networks: list[torch.nn.Module], trained: bool) -> StackedMLP:
+        return StackedMLP([self._linear_layers(network) for network in networks], trained)
 
     def _stack_networks(self, learners: list[DQN]) -> None:
-        self.online = self._slots([learner.q_network for learner in learners], trained=True)
-        self.target = self._slots([learner.target_network for learner in learners], trained=False)
-        self.parameters = [leaf for slot in self.online for leaf in slot.leaves]
+        self.online = self._stacked([learner.q_network for learner in learners], trained=True)
+        self.target = self._stacked([lr.target_network for lr in learners], trained=False)
+        self.parameters = self.online.leaves
         group = learners[0].optimizer.param_groups[0]
         self.optimizer = torch.optim.Adam(self.parameters, lr=group["lr"], fused=True)
         self._stack_optimizer_state(learners)
@@ -281,7 +203,7 @@ class BatchedDQN:
 
     def _refresh_numpy(self) -> None:
         """The acting loop's NumPy weights: (K, out, in) and (K, out, 1), views where stacked."""
-        values = [slot.value().detach().contiguous().numpy() for slot in self.online]
+        values = [slot.value().detach().contiguous().numpy() for slot in self.online.slots]
         self._numpy_layers = [
             (values[i], values[i + 1].transpose(0, 2, 1)) for i in range(0, len(values), 2)
         ]
@@ -298,7 +220,7 @@ class BatchedDQN:
         ]
         if all(not state for seed in states for state in seed):
             return
-        for index, slot in enumerate(self.online):
+        for index, slot in enumerate(self.online.slots):
             entries: list[Any] = [seed[index] for seed in states]
             if any(not entry for entry in entries):
                 raise ValueError("some learners have optimizer state and others none")
@@ -308,7 +230,7 @@ class BatchedDQN:
                 self.optimizer.state[leaf] = {
                     "step": group[0]["step"].clone(),
                     **{
-                        name: torch.stack([slot.to_leaf(e[name]) for e in group]).contiguous()
+                        name: torch.stack([e[name].reshape(leaf.shape[1:]) for e in group])
                         for name in ("exp_avg", "exp_avg_sq")
                     },
                 }
@@ -347,8 +269,8 @@ class BatchedDQN:
             self.cartpoles.write_back()
         with torch.no_grad():
             for k, learner in enumerate(self.learners_):
-                for network, slots in ((learner.q_network, self.online),
-                                       (learner.target_network, self.target)):  # fmt: skip
+                for network, slots in ((learner.q_network, self.online.slots),
+                                       (learner.target_network, self.target.slots)):  # fmt: skip
                     for index, layer in enumerate(self._linear_layers(network)):
                         layer.weight.copy_(slots[2 * index].seed(k))
                         layer.bias.copy_(slots[2 * index + 1].seed(k)[0])
@@ -363,7 +285,7 @@ class BatchedDQN:
         lr = self.optimizer.param_groups[0]["lr"]
         for group in learner.optimizer.param_groups:
             group["lr"] = lr
-        for slot, own in zip(self.online, self._seed_parameters(learner), strict=True):
+        for slot, own in zip(self.online.slots, self._seed_parameters(learner), strict=True):
             leaf, row = slot.leaf_of(k)
             state = self.optimizer.state.get(leaf)
             if not state:
@@ -371,7 +293,7 @@ class BatchedDQN:
             learner.optimizer.state[own] = {
                 "step": state["step"].clone(),
                 **{
-                    name: slot.from_leaf(state[name][0 if row is None else row], own.shape)
+                    name: state[name][0 if row is None else row].reshape(own.shape).clone()
                     for name in ("exp_avg", "exp_avg_sq")
                 },
             }
@@ -405,21 +327,12 @@ class BatchedDQN:
         return actions
 
     # -- learning -------------------------------------------------------------------------
-    def _forward(self, x: torch.Tensor, slots: list[_Slot]) -> torch.Tensor:
-        """Q(s, .) of every seed's batch: (K, B, D) -> (K, B, A)."""
-        last = len(slots) // 2 - 1
-        for index in range(0, len(slots), 2):
-            x = torch.baddbmm(slots[index + 1].value(), x, slots[index].operand())
-            if index // 2 < last:
-                x = torch.relu(x)
-        return x
-
     def _next_values(self, next_observations: torch.Tensor) -> torch.Tensor:
         """V(s') per seed: (K, B)."""
-        target = self._forward(next_observations, self.target)
+        target = self.target.forward(next_observations)
         if not self.config.double:
             return target.max(dim=2).values
-        actions = self._forward(next_observations, self.online).max(dim=2).indices
+        actions = self.online.forward(next_observations).max(dim=2).indices
         return target.gather(2, actions.unsqueeze(2)).squeeze(2)
 
     def _targets(self, data: dict[str, torch.Tensor], part: slice) -> torch.Tensor:
@@ -435,26 +348,42 @@ class BatchedDQN:
         max_norm = self.config.max_grad_norm
         if max_norm is None:
             return
-        norms = [torch.linalg.vector_norm(slot.grad_rows(), dim=1) for slot in self.online]
+        norms = [torch.linalg.vector_norm(slot.grad_rows(), dim=1) for slot in self.online.slots]
         total = torch.linalg.vector_norm(torch.stack(norms, dim=1), dim=1)  # (K, L) -> (K,)
         coefficient = torch.clamp(max_norm / (total + 1e-6), max=1.0)
-        for slot in self.online:
+        if bool((coefficient == 1.0).all()):  # a product with 1.0 changes no float
+            return
+        for slot in self.online.slots:
             slot.scale_grad(coefficient)
 
     def _gradient_step(
         self, observations: torch.Tensor, actions: torch.Tensor, targets: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        q = self._forward(observations, self.online)
-        q = q.gather(2, actions.reshape(*actions.shape[:2], 1).long()).squeeze(2)  # (K, B)
-        if self.config.loss == "squared":
-            losses = torch.square(targets - q).mean(dim=1)
-        else:
-            losses = torch.nn.functional.smooth_l1_loss(q, targets, reduction="none").mean(dim=1)
-        self.optimizer.zero_grad(set_to_none=True)
-        losses.sum().backward()
+        """One Adam step of every seed on its batch; (losses, mean Q) per seed.
+
+        The loss's gradient is written out as autograd computes it for the single learner's
+        ``mean(loss(Q(s_i, a_i), y_i))``: d mean = 1/B; squared error: d/dQ = -(1/B)(2(y - Q));
+        Huber: smooth_l1_loss_backward; into the taken action's column (gather's backward).
+        """
+        out = self.online.train_forward(observations)  # (K, B, A)
+        index = actions.reshape(*actions.shape[:2], 1).long()
+        q = out.gather(2, index).squeeze(2)  # (K, B)
+        with torch.no_grad():
+            scale = torch.ones_like(q).div_(q.shape[1])  # mean's backward
+            if self.config.loss == "squared":
+                error = targets - q
+                losses = torch.square(error).mean(dim=1)
+                dq = (scale * (2.0 * error)).neg_()  # pow's backward, then sub's
+            else:
+                losses = torch.nn.functional.smooth_l1_loss(q, targets, reduction="none")
+                losses = losses.mean(dim=1)
+                dq = torch.ops.aten.smooth_l1_loss_backward(scale, q, targets, 0, 1.0)
+            grad = torch.zeros_like(out).scatter_add_(2, index, dq.unsqueeze(2))
+        self.online.backward(grad)
         self._clip()
         self.optimizer.step()
-        return losses.detach(), q.detach().mean(dim=1)
+        flush_subnormal_moments(self.optimizer)
+        return losses, q.mean(dim=1)
 
     def _train(self, gradient_steps: int) -> None:
         batch, learners = self.config.batch_size, self.learners_
@@ -513,7 +442,7 @@ class BatchedDQN:
         if tau == 1.0 and self._synced_at == self.num_gradient_steps:
             return
         with torch.no_grad():
-            for target_slot, online_slot in zip(self.target, self.online, strict=True):
+            for target_slot, online_slot in zip(self.target.slots, self.online.slots, strict=True):
                 for target, online in zip(target_slot.leaves, online_slot.leaves, strict=True):
                     if tau == 1.0:
                         target.copy_(online)

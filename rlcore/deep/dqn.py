@@ -36,6 +36,7 @@ import torch
 
 from rlcore.budget import Budget, RecordsEpisodes
 from rlcore.configuration import build_config
+from rlcore.deep.adam import flush_subnormal_moments
 from rlcore.deep.config import DQNConfig
 from rlcore.deep.loop import (
     EpisodeProgress,
@@ -433,6 +434,7 @@ class DQN(RecordsEpisodes):
                 self._parameters, self.config.max_grad_norm, foreach=True
             )
         self.optimizer.step()
+        flush_subnormal_moments(self.optimizer)
         return loss.detach(), q.detach()
 
     def _train(self, gradient_steps: int) -> dict[str, float]:

@@ -45,8 +45,10 @@ def single(seed, steps, **settings):
         {},
         {"double": True, "loss": "huber", "tau": 0.5},
         {"max_grad_norm": None, "learning_rate_final": None, "gradient_steps": -1},
+        # weights of 15 x 4 and 7 x 15 floats (kept as K tensors), a batch of 12 (1/12 rounds)
+        {"net_arch": (15, 7), "batch_size": 12, "max_grad_norm": 0.5},
     ],
-    ids=["defaults", "double-huber-soft", "no-clip-constant-lr"],
+    ids=["defaults", "double-huber-soft", "no-clip-constant-lr", "odd-sizes-tight-clip"],
 )
 def test_each_seed_is_bit_identical_to_the_seed_run_alone(settings, assert_same_learner):
     # 450 steps: past learning_starts, 24 training rounds, mid-episode at the end.

@@ -1,0 +1,73 @@
+"""Adam's subnormal moments set to zero: the parameters are those of torch's Adam unchanged."""
+
+import gymnasium as gym
+import pytest
+
+torch = pytest.importorskip("torch")
+
+import rlcore.deep.adam as adam  # noqa: E402
+import rlcore.deep.dqn as dqn_module  # noqa: E402
+from rlcore.deep import DQN  # noqa: E402
+
+TINY = torch.finfo(torch.float32).tiny
+
+
+def subnormal_count(optimizer):
+    return sum(
+        int(((moment != 0) & (moment.abs() < TINY)).sum())
+        for state in optimizer.state.values()
+        for moment in (state["exp_avg"], state["exp_avg_sq"])
+    )
+
+
+def test_flush_zeroes_exactly_the_subnormal_moments():
+    parameter = torch.nn.Parameter(torch.zeros(5))
+    optimizer = torch.optim.Adam([parameter])
+    parameter.grad = torch.ones(5)
+    optimizer.step()
+    state = optimizer.state[parameter]
+    values = [1e-39, -1e-40, TINY, -TINY, float("nan")]
+    state["exp_avg"].copy_(torch.tensor(values))
+    state["exp_avg_sq"][0] = 5e-45  # the smallest subnormal
+    adam.flush_subnormal_moments(optimizer)
+    kept = state["exp_avg"].tolist()
+    assert kept[:4] == [0.0, 0.0, TINY, -TINY]  # the smallest normal floats stay
+    assert kept[4] != kept[4]  # NaN stays NaN, for the finite-value checks to see
+    assert state["exp_avg_sq"][0].item() == 0.0
+    assert state["exp_avg_sq"][1:].tolist() == pytest.approx([0.001] * 4)
+
+
+def test_flush_sees_moments_that_replace_earlier_ones():
+    parameter = torch.nn.Parameter(torch.zeros(3))
+    optimizer = torch.optim.Adam([parameter])
+    parameter.grad = torch.ones(3)
+    optimizer.step()
+    adam.flush_subnormal_moments(optimizer)  # builds and keeps the views
+    optimizer.load_state_dict(optimizer.state_dict())  # new moment tensors
+    optimizer.state[parameter]["exp_avg"][1] = 1e-40
+    adam.flush_subnormal_moments(optimizer)
+    assert optimizer.state[parameter]["exp_avg"][1].item() == 0.0
+
+
+def test_a_dqn_run_that_flushes_ends_with_the_weights_of_one_that_does_not(monkeypatch):
+    # A large step size kills ReLU units; their first moments sink through the subnormals.
+    settings = {"net_arch": (32,), "learning_rate": 1e-2, "learning_starts": 100,
+                "train_freq": 1, "gradient_steps": 1, "batch_size": 32, "buffer_size": 2000,
+                "horizon": 1500}  # fmt: skip
+    flushed = []
+
+    def counting(optimizer):
+        flushed.append(subnormal_count(optimizer))
+        adam.flush_subnormal_moments(optimizer)
+
+    monkeypatch.setattr(dqn_module, "flush_subnormal_moments", counting)
+    flushing = DQN(gym.make("CartPole-v1"), seed=0, **settings).learn(1500)
+    monkeypatch.setattr(dqn_module, "flush_subnormal_moments", lambda optimizer: None)
+    plain = DQN(gym.make("CartPole-v1"), seed=0, **settings).learn(1500)
+    assert sum(flushed) > 0
+    assert subnormal_count(flushing.optimizer) == 0
+    assert subnormal_count(plain.optimizer) > 0
+    for ours, theirs in zip(flushing.q_network.parameters(), plain.q_network.parameters(),
+                            strict=True):  # fmt: skip
+        assert torch.equal(ours, theirs)
+    assert flushing.episode_returns == plain.episode_returns
