@@ -173,6 +173,8 @@ class BatchedDQN:
         self.num_gradient_steps = first.num_gradient_steps
         self._stack_networks(learners)
         self._stack_replay(learners)
+        self._explore_rngs = [learner.explore_rng for learner in learners]
+        self._action_counts = [int(learner.env.action_space.n) for learner in learners]
         envs = [learner.env for learner in learners]
         self.cartpoles = (
             CartPoles(envs) if all(cartpoles_refusal(env) is None for env in envs) else None
@@ -311,20 +313,18 @@ class BatchedDQN:
 
     def _actions(self, observations: list[Any]) -> list[int]:
         """Each seed's epsilon-greedy action, drawing from its own generator as DQN.act does."""
-        config, learners = self.config, self.learners_
-        count = [int(learner.env.action_space.n) for learner in learners]
-        if self.num_timesteps < config.learning_starts:
-            return [int(lr.explore_rng.integers(n)) for lr, n in zip(learners, count, strict=True)]
-        epsilon = learners[0].exploration(self.num_timesteps)
-        explore = [learner.explore_rng.random() < epsilon for learner in learners]
-        greedy = None if all(explore) else self.q_values(np.stack(observations))
-        actions = []
-        for k, learner in enumerate(learners):
-            if explore[k]:
-                actions.append(int(learner.explore_rng.integers(count[k])))
-            else:
-                actions.append(int(np.argmax(greedy[k])))  # type: ignore[index]
-        return actions
+        generators, counts = self._explore_rngs, self._action_counts
+        if self.num_timesteps < self.config.learning_starts:
+            return [int(rng.integers(n)) for rng, n in zip(generators, counts, strict=True)]
+        epsilon = self.learners_[0].exploration(self.num_timesteps)
+        explore = [rng.random() < epsilon for rng in generators]
+        if all(explore):
+            return [int(rng.integers(n)) for rng, n in zip(generators, counts, strict=True)]
+        greedy = self.q_values(np.stack(observations)).argmax(axis=1).tolist()  # first max
+        return [
+            int(generators[k].integers(counts[k])) if explore[k] else greedy[k]
+            for k in range(len(generators))
+        ]
 
     # -- learning -------------------------------------------------------------------------
     def _next_values(self, next_observations: torch.Tensor) -> torch.Tensor:
@@ -496,20 +496,21 @@ class BatchedDQN:
             storage["next_observations"][:, row].shape
         )
         storage["terminated"][:, row] = terminated
-        ended = terminated | truncated
+        ended, gains = (terminated | truncated).tolist(), rewards.tolist()
         for k, learner in enumerate(learners):
             progress = learner.progress
             progress.actions.append(actions[k])
-            progress.episode_return += float(rewards[k])
+            progress.episode_return += gains[k]
             if ended[k]:
                 progress.returns.append(progress.episode_return)
                 progress.lengths.append(len(progress.actions))
                 progress.observation = None
             else:
                 progress.observation = next_observations[k]
-            buffer = learner.replay_buffer
-            buffer.position = (row + 1) % buffer.capacity
-            buffer.size = min(buffer.size + 1, buffer.capacity)
+        capacity = learners[0].replay_buffer.capacity  # the same window in every seed
+        position, size = (row + 1) % capacity, min(learners[0].replay_buffer.size + 1, capacity)
+        for learner in learners:
+            learner.replay_buffer.position, learner.replay_buffer.size = position, size
         self.num_timesteps += 1
         config, step = self.config, self.num_timesteps
         if step % config.target_update_interval == 0:
