@@ -134,11 +134,15 @@ class BatchedReinforce:
                 hidden = np.tanh(hidden)
         return softmax(hidden[:, :, 0])
 
-    def _sample(self, observations: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    def _sample(
+        self, observations: np.ndarray, rows: np.ndarray, generators: list[np.random.Generator]
+    ) -> np.ndarray:
         """Each stepping seed's action from its own generator, as ``policy.sample`` draws it."""
-        probabilities = self.probabilities(observations)[rows]
+        probabilities = self.probabilities(observations)
+        if rows.size < len(generators):
+            probabilities = probabilities[rows]
         cumulative = np.cumsum(probabilities, axis=1)
-        uniforms = np.array([self.learners[k].action_rng.random() for k in rows])
+        uniforms = np.array([generators[k].random() for k in rows.tolist()])
         # searchsorted(cumulative, u * total, side="right") of each row
         index = (cumulative <= (uniforms * cumulative[:, -1])[:, None]).sum(axis=1)
         return np.minimum(index, probabilities.shape[1] - 1)
@@ -165,10 +169,12 @@ class BatchedReinforce:
                            for lr in learners])  # fmt: skip
         episodes = _Episodes(count, learners[0].env.observation_space)
         in_episode = np.zeros(count, dtype=bool)
+        generators = [learner.action_rng for learner in learners]  # re-read after callbacks
         bar = tqdm(total=total_steps * count, unit="step", disable=not progress)
         try:
             while True:
-                for k in np.flatnonzero(active & ~in_episode):
+                starting = active & ~in_episode
+                for k in np.flatnonzero(starting) if starting.any() else ():
                     learner = learners[k]
                     if learner.progress.steps >= goals[k]:
                         active[k] = False
@@ -180,7 +186,7 @@ class BatchedReinforce:
                 rows = np.flatnonzero(active)
                 if rows.size == 0:
                     break
-                actions = self._sample(episodes.current, rows)
+                actions = self._sample(episodes.current, rows, generators)
                 observations: Any
                 if poles is not None:
                     observations, rewards, terminated, truncated = poles.step(actions, rows)
@@ -203,6 +209,7 @@ class BatchedReinforce:
                         and callback(learner) is False  # type: ignore[misc]
                     ):
                         active[k] = False
+                    generators[k] = learner.action_rng
         finally:
             bar.close()
             if poles is not None:
