@@ -6,13 +6,13 @@ another cost K times one seed. :class:`BatchedDQN` keeps K ordinary :class:`~rlc
 learners (each with its own network initialisation, env, replay window, exploration and
 replay generators) and steps them in lockstep: the K Q-networks as stacked parameters,
 weights (K, out, in), evaluated with batched matrix products; one Adam over the stacked
-parameters (Adam is elementwise, so it is K independent Adams); the gradient clipped per
-seed; the K greedy actions of a step in one batched NumPy product; K CartPole envs stepped
+parameters (Adam is elementwise, so it is K independent Adams), with the backward pass
+written out in kept buffers (:mod:`rlcore.deep.stacked`); the gradient clipped per seed; the K greedy actions of a step in one batched NumPy product; K CartPole envs stepped
 as one compiled computation (:class:`rlcore.envs.cartpoles.CartPoles`), other envs one by one.
 
 Each seed is a real independent run, and the same run as ``DQN(env, seed=s).learn(n)``: a
 slice of a batched product is, float for float, the product of one network (forward and
-backward); a parameter whose per-seed size is not a whole number of 16-float blocks is kept
+backward; the few shapes where torch's bmm is not mm run seed by seed); a parameter whose per-seed size is not a whole number of 16-float blocks is kept
 as K tensors, so that torch's vectorized kernels (fused Adam, lerp) treat each seed's
 numbers exactly as they treat one network's; reductions run per seed in the single
 learner's order; every generator is consumed as the single learner consumes it; and each
@@ -64,13 +64,12 @@ __all__ = ["BatchedDQN", "batch_refusal"]
 
 
 #: Rows of a round's targets computed at once per seed: the products are row by row, so the
-#: chunks give the floats of one pass, without K x 4,096-row intermediates (tens of MB each,
-#: which the allocator maps and faults in afresh every round).
+#: chunks give the floats of one pass, in activations that stay in the cache (K x 256 rows
+#: x 128 floats is 2 MB).
 _TARGET_ROWS = 256
 #: Freed memory glibc's malloc keeps at the top of the heap (M_TOP_PAD), asked for once by
-#: :class:`BatchedDQN`: a batched gradient step allocates and frees some 5 MB, and with the
-#: default the heap is trimmed after every step and faulted in again (some 1,200 page
-#: faults a step, 40% of its time on this machine).
+#: :class:`BatchedDQN`: a training round allocates and frees a few MB (the round's batches
+#: and targets), and with the default the heap is trimmed after it and faulted in again.
 _TOP_PAD = 64 * 2**20
 
 
