@@ -5,18 +5,20 @@ of 64 is microseconds of arithmetic inside a millisecond step), so K seeds train
 another cost K times one seed. :class:`BatchedDQN` keeps K ordinary :class:`~rlcore.deep.DQN`
 learners (each with its own network initialisation, env, replay window, exploration and
 replay generators) and steps them in lockstep: the K Q-networks as stacked parameters,
-weights (K, out, in), evaluated with batched matrix products; one Adam over the stacked
-parameters (Adam is elementwise, so it is K independent Adams), with the backward pass
-written out in kept buffers (:mod:`rlcore.deep.stacked`); the gradient clipped per seed; the K greedy actions of a step in one batched NumPy product; K CartPole envs stepped
-as one compiled computation (:class:`rlcore.envs.cartpoles.CartPoles`), other envs one by one.
+weights (K, out, in), evaluated with batched matrix products and a backward pass written
+out in kept buffers (:mod:`rlcore.deep.stacked`); one Adam over the stacked parameters
+(Adam is elementwise, so it is K independent Adams); the gradient clipped per seed; the K
+greedy actions of a step in one batched NumPy product; K CartPole envs stepped as one
+compiled computation (:class:`rlcore.envs.cartpoles.CartPoles`), other envs one by one.
 
 Each seed is a real independent run, and the same run as ``DQN(env, seed=s).learn(n)``: a
 slice of a batched product is, float for float, the product of one network (forward and
-backward; the few shapes where torch's bmm is not mm run seed by seed); a parameter whose per-seed size is not a whole number of 16-float blocks is kept
-as K tensors, so that torch's vectorized kernels (fused Adam, lerp) treat each seed's
-numbers exactly as they treat one network's; reductions run per seed in the single
-learner's order; every generator is consumed as the single learner consumes it; and each
-env is stepped exactly as :func:`rlcore.deep.loop.run_loop` steps it. So seed k of a batch
+backward; the few shapes where torch's bmm is not mm run seed by seed); a parameter whose
+per-seed size is not a whole number of 16-float blocks is kept as K tensors, so that
+torch's vectorized kernels (fused Adam, lerp) treat each seed's numbers exactly as they
+treat one network's; reductions run per seed in the single learner's order; every
+generator is consumed as the single learner consumes it; and each env is stepped exactly
+as :func:`rlcore.deep.loop.run_loop` steps it. So seed k of a batch
 is bit-identical to seed k run alone: weights, optimizer state, replay window, learning
 curve and the env left behind (tests/deep/test_batched_dqn.py compares saved files). The
 envs are not one Gymnasium vector env: its numpy-vectorized CartPole draws every sub-env's
@@ -53,7 +55,7 @@ from rlcore.deep.adam import flush_subnormal_moments
 from rlcore.deep.config import DQNConfig, batch_refusal
 from rlcore.deep.dqn import DQN
 from rlcore.deep.loop import begin_episode
-from rlcore.deep.losses import td_targets
+from rlcore.deep.losses import mean_loss_and_gradient, td_targets
 from rlcore.deep.networks import SharedQNetwork
 from rlcore.deep.replay import DEFAULT_MEMORY_LIMIT, FIELDS
 from rlcore.deep.stacked import StackedMLP
@@ -198,7 +200,10 @@ class BatchedDQN:
         self.parameters = self.online.leaves
         group = learners[0].optimizer.param_groups[0]
         self.optimizer = torch.optim.Adam(self.parameters, lr=group["lr"], fused=True)
-        self._stack_optimizer_state(learners)
+        self.online.stack_adam_state(self.optimizer, [
+            [learner.optimizer.state.get(p) for p in self._seed_parameters(learner)]
+            for learner in learners
+        ])  # fmt: skip
         self._refresh_numpy()
         self._synced_at = -1  # the first target update copies (a no-op when equal)
 
@@ -213,28 +218,6 @@ class BatchedDQN:
         """One learner's online parameters in the order of ``self.online``."""
         layers = self._linear_layers(learner.q_network)
         return [tensor for layer in layers for tensor in (layer.weight, layer.bias)]
-
-    def _stack_optimizer_state(self, learners: list[DQN]) -> None:
-        states = [
-            [learner.optimizer.state.get(p) for p in self._seed_parameters(learner)]
-            for learner in learners
-        ]
-        if all(not state for seed in states for state in seed):
-            return
-        for index, slot in enumerate(self.online.slots):
-            entries: list[Any] = [seed[index] for seed in states]
-            if any(not entry for entry in entries):
-                raise ValueError("some learners have optimizer state and others none")
-            parts = slot.leaves if slot.split else [slot.leaves[0]]
-            groups = [[entry] for entry in entries] if slot.split else [entries]
-            for leaf, group in zip(parts, groups, strict=True):
-                self.optimizer.state[leaf] = {
-                    "step": group[0]["step"].clone(),
-                    **{
-                        name: torch.stack([e[name].reshape(leaf.shape[1:]) for e in group])
-                        for name in ("exp_avg", "exp_avg_sq")
-                    },
-                }
 
     def _stack_replay(self, learners: list[DQN]) -> None:
         buffers = [learner.replay_buffer for learner in learners]
@@ -270,11 +253,8 @@ class BatchedDQN:
             self.cartpoles.write_back()
         with torch.no_grad():
             for k, learner in enumerate(self.learners_):
-                for network, slots in ((learner.q_network, self.online.slots),
-                                       (learner.target_network, self.target.slots)):  # fmt: skip
-                    for index, layer in enumerate(self._linear_layers(network)):
-                        layer.weight.copy_(slots[2 * index].seed(k))
-                        layer.bias.copy_(slots[2 * index + 1].seed(k)[0])
+                self.online.write_seed(k, self._linear_layers(learner.q_network))
+                self.target.write_seed(k, self._linear_layers(learner.target_network))
                 self._sync_optimizer(k, learner)
                 buffer = learner.replay_buffer
                 for name in FIELDS:
@@ -286,18 +266,9 @@ class BatchedDQN:
         lr = self.optimizer.param_groups[0]["lr"]
         for group in learner.optimizer.param_groups:
             group["lr"] = lr
-        for slot, own in zip(self.online.slots, self._seed_parameters(learner), strict=True):
-            leaf, row = slot.leaf_of(k)
-            state = self.optimizer.state.get(leaf)
-            if not state:
-                continue
-            learner.optimizer.state[own] = {
-                "step": state["step"].clone(),
-                **{
-                    name: state[name][0 if row is None else row].reshape(own.shape).clone()
-                    for name in ("exp_avg", "exp_avg_sq")
-                },
-            }
+        learner.optimizer.state.update(
+            self.online.seed_adam_state(self.optimizer, k, self._seed_parameters(learner))
+        )
 
     # -- acting ---------------------------------------------------------------------------
     def q_values(self, observations: np.ndarray) -> np.ndarray:
@@ -342,44 +313,23 @@ class BatchedDQN:
                 self.config.gamma,
             )
 
-    def _clip(self) -> None:
-        """Each seed's gradient to global L2 norm max_grad_norm, as clip_grad_norm_ does it."""
-        max_norm = self.config.max_grad_norm
-        if max_norm is None:
-            return
-        norms = [torch.linalg.vector_norm(slot.grad_rows(), dim=1) for slot in self.online.slots]
-        total = torch.linalg.vector_norm(torch.stack(norms, dim=1), dim=1)  # (K, L) -> (K,)
-        coefficient = torch.clamp(max_norm / (total + 1e-6), max=1.0)
-        if bool((coefficient == 1.0).all()):  # a product with 1.0 changes no float
-            return
-        for slot in self.online.slots:
-            slot.scale_grad(coefficient)
-
     def _gradient_step(
         self, observations: torch.Tensor, actions: torch.Tensor, targets: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """One Adam step of every seed on its batch; (losses, mean Q) per seed.
 
-        The loss's gradient is written out as autograd computes it for the single learner's
-        ``mean(loss(Q(s_i, a_i), y_i))``: d mean = 1/B; squared error: d/dQ = -(1/B)(2(y - Q));
-        Huber: smooth_l1_loss_backward; into the taken action's column (gather's backward).
+        The loss's gradient goes into the taken action's column (gather's backward), then
+        back through the K networks, as autograd takes it through the single learner's.
         """
         out = self.online.train_forward(observations)  # (K, B, A)
         index = actions.reshape(*actions.shape[:2], 1).long()
         q = out.gather(2, index).squeeze(2)  # (K, B)
         with torch.no_grad():
-            scale = torch.ones_like(q).div_(q.shape[1])  # mean's backward
-            if self.config.loss == "squared":
-                error = targets - q
-                losses = torch.square(error).mean(dim=1)
-                dq = (scale * (2.0 * error)).neg_()  # pow's backward, then sub's
-            else:
-                losses = torch.nn.functional.smooth_l1_loss(q, targets, reduction="none")
-                losses = losses.mean(dim=1)
-                dq = torch.ops.aten.smooth_l1_loss_backward(scale, q, targets, 0, 1.0)
-            grad = torch.zeros_like(out).scatter_add_(2, index, dq.unsqueeze(2))
+            losses, dq = mean_loss_and_gradient(self.config.loss, q, targets)
+            grad = torch.zeros_like(out).scatter_add_(2, index, dq.unsqueeze(2))  # gather's
         self.online.backward(grad)
-        self._clip()
+        if self.config.max_grad_norm is not None:
+            self.online.clip_grad_norms(self.config.max_grad_norm)
         self.optimizer.step()
         flush_subnormal_moments(self.optimizer)
         return losses, q.mean(dim=1)

@@ -26,7 +26,7 @@ from typing import Protocol
 
 import torch
 
-__all__ = ["LOSSES", "Loss", "huber", "squared_error", "td_targets"]
+__all__ = ["LOSSES", "Loss", "huber", "mean_loss_and_gradient", "squared_error", "td_targets"]
 
 
 class Loss(Protocol):
@@ -73,6 +73,32 @@ def td_targets(
 ) -> torch.Tensor:
     """Y = r + gamma (1 - terminated) V(s'): no bootstrap past a terminal state, (n,)."""
     return rewards + gamma * (1.0 - terminated) * next_values
+
+
+def mean_loss_and_gradient(
+    name: str, q_values: torch.Tensor, targets: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Each row's unweighted mean loss and its gradient d loss / d Q, as autograd computes it.
+
+    Rows are K independent batches (K, n): the loss of row k is ``LOSSES[name]`` of that row,
+    and the gradient's floats are those autograd's backward pass gives the single learner:
+    d mean = 1/n; squared error: d/dQ = -(1/n)(2 (y - Q)) (pow's backward, then sub's);
+    Huber: aten's smooth_l1_loss_backward. Returns losses (K,) and gradients (K, n).
+
+    >>> loss, grad = mean_loss_and_gradient("squared", torch.tensor([[1.0, 2.0]]),
+    ...                                     torch.tensor([[0.0, 4.0]]))
+    >>> loss.tolist(), grad.tolist()  # (1 + 4) / 2; -(1/2)(2(0 - 1)), -(1/2)(2(4 - 2))
+    ([2.5], [[1.0, -2.0]])
+    """
+    scale = torch.ones_like(q_values).div_(q_values.shape[1])  # mean's backward
+    if name == "squared":
+        error = targets - q_values
+        return torch.square(error).mean(dim=1), (scale * (2.0 * error)).neg_()
+    if name != "huber":
+        raise ValueError(f"loss must be one of {sorted(LOSSES)}; got {name!r}")
+    losses = torch.nn.functional.smooth_l1_loss(q_values, targets, reduction="none")
+    gradient = torch.ops.aten.smooth_l1_loss_backward(scale, q_values, targets, 0, 1.0)
+    return losses.mean(dim=1), gradient
 
 
 #: loss name -> function: the one table of losses.

@@ -19,6 +19,8 @@ Shapes: K seeds, rows (a batch, or a chunk of targets), weights (K, out, in) (ea
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch
 
 __all__ = ["BLOCK", "NAIVE_BMM_BELOW", "Slot", "StackedMLP", "linear", "matmul"]
@@ -142,6 +144,69 @@ class StackedMLP:
     def leaves(self) -> list[torch.Tensor]:
         """Every tensor the optimizer steps, slot by slot."""
         return [leaf for slot in self.slots for leaf in slot.leaves]
+
+    def write_seed(self, k: int, layers: list[torch.nn.Linear]) -> None:
+        """Copy seed k's weights and biases into one network's ``layers``."""
+        with torch.no_grad():
+            for index, layer in enumerate(layers):
+                layer.weight.copy_(self.slots[2 * index].seed(k))
+                layer.bias.copy_(self.slots[2 * index + 1].seed(k)[0])
+
+    def stack_adam_state(
+        self, optimizer: torch.optim.Optimizer, states: list[list[dict[str, Any] | None]]
+    ) -> None:
+        """Give ``optimizer`` (over :attr:`leaves`) the K seeds' Adam states.
+
+        ``states[k]`` is seed k's state per parameter, in slot order (all empty: nothing to
+        stack, as for fresh learners).
+        """
+        if all(not state for seed in states for state in seed):
+            return
+        for index, slot in enumerate(self.slots):
+            entries: list[Any] = [seed[index] for seed in states]
+            if any(not entry for entry in entries):
+                raise ValueError("some learners have optimizer state and others none")
+            groups = [[entry] for entry in entries] if slot.split else [entries]
+            for leaf, group in zip(slot.leaves, groups, strict=True):
+                optimizer.state[leaf] = {
+                    "step": group[0]["step"].clone(),
+                    **{
+                        name: torch.stack([e[name].reshape(leaf.shape[1:]) for e in group])
+                        for name in ("exp_avg", "exp_avg_sq")
+                    },
+                }
+
+    def seed_adam_state(
+        self, optimizer: torch.optim.Optimizer, k: int, parameters: list[torch.Tensor]
+    ) -> dict[torch.Tensor, dict[str, Any]]:
+        """Seed k's Adam state (copies), keyed by its own ``parameters`` in slot order."""
+        seed_state = {}
+        for slot, own in zip(self.slots, parameters, strict=True):
+            leaf, row = slot.leaf_of(k)
+            state = optimizer.state.get(leaf)
+            if state:
+                seed_state[own] = {
+                    "step": state["step"].clone(),
+                    **{
+                        name: state[name][0 if row is None else row].reshape(own.shape).clone()
+                        for name in ("exp_avg", "exp_avg_sq")
+                    },
+                }
+        return seed_state
+
+    def clip_grad_norms(self, max_norm: float) -> None:
+        """Each seed's gradient to L2 norm at most ``max_norm``, as clip_grad_norm_ does it.
+
+        The per-seed norm reduces as clip_grad_norm_ reduces: each parameter's norm over its
+        elements in their own order, then the norm of those norms.
+        """
+        norms = [torch.linalg.vector_norm(slot.grad_rows(), dim=1) for slot in self.slots]
+        total = torch.linalg.vector_norm(torch.stack(norms, dim=1), dim=1)  # (K, L) -> (K,)
+        coefficient = torch.clamp(max_norm / (total + 1e-6), max=1.0)
+        if bool((coefficient == 1.0).all()):  # a product with 1.0 changes no float
+            return
+        for slot in self.slots:
+            slot.scale_grad(coefficient)
 
     def _activations(self, rows: int) -> list[torch.Tensor]:
         """A (K, rows, out) buffer per layer, kept for the next call with as many rows."""

@@ -2,7 +2,13 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from rlcore.deep.losses import LOSSES, huber, squared_error, td_targets  # noqa: E402
+from rlcore.deep.losses import (  # noqa: E402
+    LOSSES,
+    huber,
+    mean_loss_and_gradient,
+    squared_error,
+    td_targets,
+)
 
 
 def test_squared_error_is_exactly_the_chapters_definition_36():
@@ -54,3 +60,22 @@ def test_the_config_module_imports_without_torch():
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     assert result.stdout.split() == ["shared", "1000"]
+
+
+@pytest.mark.parametrize("name", ["squared", "huber"])
+def test_mean_loss_and_gradient_are_autograds_row_by_row(name):
+    generator = torch.Generator().manual_seed(3)
+    q = torch.randn(4, 12, generator=generator) * 3  # Huber's both branches
+    targets = torch.randn(4, 12, generator=generator) * 3
+    losses, gradient = mean_loss_and_gradient(name, q, targets)
+    for k in range(4):
+        row = q[k].clone().requires_grad_(True)
+        loss = LOSSES[name](row, targets[k])
+        loss.backward()
+        assert torch.equal(losses[k], loss.detach())
+        assert torch.equal(gradient[k], row.grad)
+
+
+def test_mean_loss_and_gradient_refuses_an_unknown_loss():
+    with pytest.raises(ValueError, match="'absolute'"):
+        mean_loss_and_gradient("absolute", torch.zeros(1, 2), torch.zeros(1, 2))
