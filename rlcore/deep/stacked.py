@@ -21,6 +21,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numba
+import numpy as np
 import torch
 
 __all__ = ["BLOCK", "NAIVE_BMM_BELOW", "Slot", "StackedMLP", "linear", "matmul"]
@@ -55,19 +57,54 @@ def matmul(a: torch.Tensor, b: torch.Tensor, out: torch.Tensor) -> None:
         torch.bmm(a, b, out=out)
 
 
-def linear(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor, out: torch.Tensor) -> None:
-    """``out[k] = x[k] @ weight[k]^T + bias[k]``, each float as ``nn.Linear`` (``addmm``).
+def linear(
+    x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor, out: torch.Tensor, relu: bool
+) -> None:
+    """``out[k] = x[k] @ weight[k]^T + bias[k]`` (then ReLU), each float as ``nn.Linear``.
 
-    Where bmm's product is mm's (tests/deep/test_batched_dqn.py), addmm's floats are that
-    product with the bias then added; elsewhere each seed runs addmm itself.
+    Where bmm's product is mm's (tests/deep/test_stacked.py), addmm's floats are that
+    product with the bias then added, here in one compiled pass with the ReLU; elsewhere
+    each seed runs addmm itself.
     """
     operand = weight.transpose(1, 2)
     if _seed_by_seed(x, operand):
         for k in range(out.shape[0]):
             torch.addmm(bias[k], x[k], operand[k], out=out[k])
+        if relu:
+            out.clamp_min_(0.0)  # torch.relu is clamp_min(x, 0)
     else:
         torch.bmm(x, operand, out=out)
-        out.add_(bias)
+        _add_bias(out.numpy(), bias.detach().numpy(), relu)
+
+
+@numba.njit(cache=True, nogil=True)
+def _add_bias(out: np.ndarray, bias: np.ndarray, relu: bool) -> None:  # pragma: no cover
+    """Add the bias (K, 1, C) to every row of ``out``, then clamp_min(out, 0) if ``relu``.
+
+    The floats are torch's: a float32 sum; clamp_min keeps -0.0 and NaN, and sends negative
+    numbers to +0.0.
+    """
+    zero = np.float32(0.0)
+    for k in range(out.shape[0]):
+        for r in range(out.shape[1]):
+            for c in range(out.shape[2]):
+                value = out[k, r, c] + bias[k, 0, c]
+                if relu and value < zero:
+                    value = zero
+                out[k, r, c] = value
+
+
+@numba.njit(cache=True, nogil=True)
+def _threshold_backward(grad: np.ndarray, output: np.ndarray) -> None:  # pragma: no cover
+    """Set ``grad`` to 0 where ``output <= 0``, in place: threshold_backward(grad, output, 0).
+
+    That is +0.0 where the output is -0.0 or negative; NaN outputs keep their gradient.
+    """
+    flat_grad, flat_output = grad.reshape(-1), output.reshape(-1)
+    zero = np.float32(0.0)
+    for i in range(flat_grad.size):
+        if flat_output[i] <= zero:
+            flat_grad[i] = zero
 
 
 class Slot:
@@ -225,9 +262,7 @@ class StackedMLP:
             last = len(outputs) - 1
             for layer, out in enumerate(outputs):
                 weight, bias = self.slots[2 * layer], self.slots[2 * layer + 1]
-                linear(x, weight.value(), bias.value(), out)
-                if layer < last:
-                    out.clamp_min_(0.0)  # torch.relu is clamp_min(x, 0)
+                linear(x, weight.value(), bias.value(), out, relu=layer < last)
                 x = out
             return outputs
 
@@ -262,7 +297,7 @@ class StackedMLP:
                 if layer > 0:
                     into = scratch[layer - 1]
                     matmul(g, weight.value(), into)
-                    torch.ops.aten.threshold_backward.grad_input(into, x, 0.0, grad_input=into)
+                    _threshold_backward(into.numpy(), x.numpy())
                     g = into
 
     def _scratch(self, rows: int) -> list[torch.Tensor]:

@@ -64,3 +64,25 @@ def test_a_slot_is_split_into_seed_tensors_only_off_the_blocks():
     assert len(weight_in.leaves) == 2 and weight_in.leaves[0].shape == (1, 5, 4)
     assert not weight_out.split and not bias_out.split  # 80 and 16 floats
     assert weight_out.leaves[0].shape == (2, 16, 5) and bias_out.leaves[0].shape == (2, 1, 16)
+
+
+def test_the_compiled_passes_give_torchs_floats_on_zeros_of_both_signs_and_nans():
+    from rlcore.deep.stacked import _add_bias, _threshold_backward
+
+    special = [-0.0, 0.0, -1.5, 2.5, float("nan"), float("inf"), -float("inf"), 1e-45]
+    values = torch.tensor(special * 4).reshape(2, 4, 4)  # (K, rows, C)
+    bias = torch.tensor([[[0.0, -0.0, 1.0, -2.5]], [[-0.0, 0.5, 0.0, -0.0]]])
+    for relu in (False, True):
+        ours = values.clone()
+        _add_bias(ours.numpy(), bias.numpy(), relu)
+        theirs = values + bias
+        if relu:
+            theirs = theirs.clamp_min(0.0)
+        assert torch.equal(torch.signbit(ours), torch.signbit(theirs))
+        assert torch.equal(ours.nan_to_num(7.0), theirs.nan_to_num(7.0))
+    grad = torch.tensor([-1.0, 2.0, -3.0, float("nan")] * 8).reshape(2, 4, 4)
+    ours = grad.clone()
+    _threshold_backward(ours.numpy(), values.numpy())
+    theirs = torch.ops.aten.threshold_backward(grad, values, 0.0)
+    assert torch.equal(torch.signbit(ours), torch.signbit(theirs))
+    assert torch.equal(ours.nan_to_num(7.0), theirs.nan_to_num(7.0))
