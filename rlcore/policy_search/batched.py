@@ -28,6 +28,7 @@ from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 import gymnasium as gym
+import numba
 import numpy as np
 from tqdm import tqdm
 
@@ -268,17 +269,19 @@ class _Episodes:
         steps = self.lengths[rows]
         if int(steps.max()) + 1 >= self.actions.shape[1]:
             self._grow()
+        if isinstance(observations, np.ndarray):  # (n, *shape), from CartPoles
+            count, length = self.observations.shape[:2]
+            stored = self.observations.reshape(count, length, -1)  # a view: ours, contiguous
+            _book(rows, np.asarray(actions, np.int64), np.asarray(rewards, np.float64),
+                  observations.reshape(rows.size, -1), going_on, self.lengths, self.actions,
+                  self.rewards, stored, self.current)  # fmt: skip
+            return
         self.actions[rows, steps] = actions
         self.rewards[rows, steps] = rewards
         self.lengths[rows] = steps + 1
-        if isinstance(observations, np.ndarray):
-            on = rows[going_on]
-            self.observations[on, steps[going_on] + 1] = observations[going_on]
-            self.current[on] = observations[going_on].reshape(on.size, self.current.shape[1])
-        else:
-            for j in np.flatnonzero(going_on):
-                self.observations[rows[j], steps[j] + 1] = observations[j]
-                self.current[rows[j]] = np.asarray(observations[j], np.float64).reshape(-1)
+        for j in np.flatnonzero(going_on):
+            self.observations[rows[j], steps[j] + 1] = observations[j]
+            self.current[rows[j]] = np.asarray(observations[j], np.float64).reshape(-1)
 
     def _grow(self) -> None:
         for name in ("observations", "actions", "rewards"):
@@ -295,3 +298,28 @@ class _Episodes:
             self.actions[k, :length].tolist(),
             self.rewards[k, :length].copy(),
         )
+
+
+@numba.njit(cache=True, nogil=True)
+def _book(
+    rows: np.ndarray,
+    actions: np.ndarray,
+    rewards: np.ndarray,
+    observations: np.ndarray,
+    going_on: np.ndarray,
+    lengths: np.ndarray,
+    action_rows: np.ndarray,
+    reward_rows: np.ndarray,
+    observation_rows: np.ndarray,
+    current: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """:meth:`_Episodes.record` of an array of observations (n, O), in one pass (copies)."""
+    for j in range(rows.size):
+        k, step = rows[j], lengths[rows[j]]
+        action_rows[k, step] = actions[j]
+        reward_rows[k, step] = rewards[j]
+        lengths[k] = step + 1
+        if going_on[j]:
+            for d in range(observations.shape[1]):
+                observation_rows[k, step + 1, d] = observations[j, d]
+                current[k, d] = observations[j, d]
