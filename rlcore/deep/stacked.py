@@ -25,6 +25,8 @@ import numba
 import numpy as np
 import torch
 
+from rlcore.deep.adam import MOMENTS
+
 __all__ = ["BLOCK", "NAIVE_BMM_BELOW", "Slot", "StackedMLP", "linear", "matmul"]
 
 
@@ -209,7 +211,7 @@ class StackedMLP:
                     "step": group[0]["step"].clone(),
                     **{
                         name: torch.stack([e[name].reshape(leaf.shape[1:]) for e in group])
-                        for name in ("exp_avg", "exp_avg_sq")
+                        for name in MOMENTS
                     },
                 }
 
@@ -226,7 +228,7 @@ class StackedMLP:
                     "step": state["step"].clone(),
                     **{
                         name: state[name][0 if row is None else row].reshape(own.shape).clone()
-                        for name in ("exp_avg", "exp_avg_sq")
+                        for name in MOMENTS
                     },
                 }
         return seed_state
