@@ -48,10 +48,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
+from gymnasium.vector import AutoresetMode
 from tqdm import tqdm
 
 from rlcore.budget import Budget, CallbackPoints
 from rlcore.deep.adam import flush_subnormal_moments
+from rlcore.deep.batched_vector import VectorSeeds, greedy_rows, lockstep_refusal
 from rlcore.deep.config import DQNConfig, batch_refusal
 from rlcore.deep.dqn import DQN
 from rlcore.deep.loop import begin_episode
@@ -62,7 +64,7 @@ from rlcore.deep.stacked import StackedMLP
 from rlcore.envs.cartpoles import CartPoles, cartpoles_refusal
 from rlcore.validation import check_integer
 
-__all__ = ["BatchedDQN", "batch_refusal"]
+__all__ = ["BatchedDQN", "batch_refusal", "vector_env"]
 
 
 #: Rows of a round's targets computed at once per seed: the products are row by row, so the
@@ -90,6 +92,20 @@ def _keep_freed_memory() -> None:
         return
 
 
+def vector_env(env_id: str, num_envs: int) -> gym.vector.VectorEnv[Any, Any, Any]:
+    """The vector env of ``BatchedDQN(env_id, seeds, num_envs=n)``'s seeds.
+
+    Sub-envs ``gymnasium.make(env_id)`` in a SyncVectorEnv that resets an ended sub-env
+    within the step (SAME_STEP), so every sub-env makes a transition at every vector step.
+    """
+    return gym.make_vec(env_id, num_envs, vectorization_mode="sync",
+                        vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP})  # fmt: skip
+
+
+def _envs(learner: DQN) -> str:
+    return f"{learner.num_envs} envs of a vector env" if learner.vector else "1 env"
+
+
 def _check_lockstep(learners: list[DQN]) -> None:
     """Raise, naming the learner, unless ``learners`` can step in lockstep as one batch."""
     if not learners:
@@ -98,21 +114,25 @@ def _check_lockstep(learners: list[DQN]) -> None:
     for index, learner in enumerate(learners):
         if not isinstance(learner, DQN):
             raise ValueError(f"learner {index} is {type(learner).__name__}, not a DQN")
-        if learner.vector:
-            raise ValueError(f"learner {index} learns from a vector env; a batch's seeds step "
-                             "one env each")  # fmt: skip
-        for name in ("config", "num_timesteps", "num_gradient_steps"):
-            if getattr(learner, name) != getattr(first, name):
+        if (learner.vector, learner.num_envs) != (first.vector, first.num_envs):
+            raise ValueError(
+                f"learner {index} steps {_envs(learner)}, learner 0 {_envs(first)}"
+            )
+        for name in ("config", "num_timesteps", "num_gradient_steps", "num_vector_steps",
+                     "round_start", "autoreset_mode"):  # fmt: skip
+            if getattr(learner, name, None) != getattr(first, name, None):
                 raise ValueError(
                     f"learner {index}'s {name} ({getattr(learner, name)!r}) differs from "
                     f"learner 0's ({getattr(first, name)!r}); a batch steps in lockstep"
                 )
         for name in ("observation_space", "action_space"):
-            if getattr(learner.env, name) != getattr(first.env, name):
+            if getattr(learner, name) != getattr(first, name):
                 raise ValueError(f"learner {index}'s env has another {name}")
     if len({id(learner.env.unwrapped) for learner in learners}) < len(learners):
         raise ValueError("every learner of a batch needs its own env; two share one")
-    reason = batch_refusal(first.config, first.env.observation_space, first.env.action_space)
+    reason = batch_refusal(first.config, first.observation_space, first.action_space)
+    if reason is None and first.vector:
+        reason = lockstep_refusal(learners)
     if reason is not None:
         raise ValueError(f"BatchedDQN cannot batch {reason}; run these seeds one by one")
 
@@ -121,8 +141,12 @@ class BatchedDQN:
     """K seeds of :class:`~rlcore.deep.DQN` trained together, each the run it is alone.
 
     Args:
-        make_env: a registered env id, or a function returning a fresh env (one per seed).
+        make_env: a registered env id, or a function returning a fresh env (one per seed): a
+            ``gymnasium.Env``, or a vector env whose autoreset mode is SAME_STEP or DISABLED.
         seeds: the K seeds (each fixes its run, as ``DQN(seed=...)`` does).
+        num_envs: with an env id, each seed learns from a vector env of this many sub-envs,
+            ``gymnasium.make_vec(id, num_envs, vectorization_mode="sync", vector_kwargs=
+            {"autoreset_mode": SAME_STEP})`` (:func:`vector_env`); None: one env per seed.
         config: a :class:`~rlcore.deep.config.DQNConfig` (None: its defaults), shared by all.
         memory_limit: bytes each seed's replay storage may take.
         **settings: DQNConfig fields overriding ``config``'s.
@@ -131,6 +155,8 @@ class BatchedDQN:
     ...                    gradient_steps=2, net_arch=(16,), buffer_size=500)
     >>> len(batch.learn(100).learners), batch.num_timesteps
     (2, 100)
+    >>> BatchedDQN("CartPole-v1", [0, 1], num_envs=4, net_arch=(16,)).learn(100).num_timesteps
+    100
 
     """
 
@@ -139,11 +165,23 @@ class BatchedDQN:
         make_env: str | Callable[[], gym.Env[Any, Any]],
         seeds: Iterable[int],
         *,
+        num_envs: int | None = None,
         config: DQNConfig | None = None,
         memory_limit: int = DEFAULT_MEMORY_LIMIT,
         **settings: Any,
     ) -> None:
-        factory = (lambda: gym.make(make_env)) if isinstance(make_env, str) else make_env
+        factory: Any = make_env
+        if isinstance(make_env, str):
+            if num_envs is None:
+                factory = lambda: gym.make(make_env)  # noqa: E731
+            else:
+                count = check_integer(num_envs, "num_envs", minimum=1)
+                factory = lambda: vector_env(make_env, count)  # noqa: E731
+        elif num_envs is not None:
+            raise ValueError(
+                f"num_envs={num_envs!r} goes with an env id; a make_env function returns "
+                "the vector env itself"
+            )
         if not callable(factory):
             raise ValueError(f"make_env must be an env id or a function; got {make_env!r}")
         learners = [
@@ -172,13 +210,21 @@ class BatchedDQN:
         self.config: DQNConfig = first.config
         self.num_timesteps = first.num_timesteps
         self.num_gradient_steps = first.num_gradient_steps
+        self.vector = first.vector
+        """Whether each seed learns from a vector env (:mod:`rlcore.deep.batched_vector`)."""
         self._stack_networks(learners)
         self._stack_replay(learners)
         self._explore_rngs = [learner.explore_rng for learner in learners]
-        self._action_counts = [int(learner.env.action_space.n) for learner in learners]
+        self._action_counts = [int(learner.action_space.n) for learner in learners]
+        self.num_envs = first.num_envs
+        self.num_vector_steps = first.num_vector_steps
+        self.round_start = first.round_start
+        self.vectors = VectorSeeds(learners) if self.vector else None
         envs = [learner.env for learner in learners]
         self.cartpoles = (
-            CartPoles(envs) if all(cartpoles_refusal(env) is None for env in envs) else None
+            CartPoles(envs)
+            if not self.vector and all(cartpoles_refusal(env) is None for env in envs)
+            else None
         )
         """CartPole envs stepped as one computation (:mod:`rlcore.envs.cartpoles`), or None."""
         if self.cartpoles is not None:
@@ -212,6 +258,11 @@ class BatchedDQN:
         values = [slot.value().detach().contiguous().numpy() for slot in self.online.slots]
         self._numpy_layers = [
             (values[i], values[i + 1].transpose(0, 2, 1)) for i in range(0, len(values), 2)
+        ]
+        # each seed's (W (out, in), b (out,)), as DQN acts on a vector env with them
+        self._seed_layers = [
+            [(values[i][k], values[i + 1][k, 0]) for i in range(0, len(values), 2)]
+            for k in range(len(self.learners_) if self.vector else 0)
         ]
 
     def _seed_parameters(self, learner: DQN) -> list[torch.Tensor]:
@@ -251,6 +302,8 @@ class BatchedDQN:
         """Write the batch's state into its K learners (weights, Adam, replay, envs, counts)."""
         if self.cartpoles is not None:
             self.cartpoles.write_back()
+        if self.vectors is not None:
+            self.vectors.write_back()
         with torch.no_grad():
             for k, learner in enumerate(self.learners_):
                 self.online.write_seed(k, self._linear_layers(learner.q_network))
@@ -261,6 +314,8 @@ class BatchedDQN:
                     buffer.storage[name][: buffer.size] = self.storage[name][k, : buffer.size]
                 learner.num_timesteps = self.num_timesteps
                 learner.num_gradient_steps = self.num_gradient_steps
+                learner.num_vector_steps = self.num_vector_steps
+                learner.round_start = self.round_start
 
     def _sync_optimizer(self, k: int, learner: DQN) -> None:
         lr = self.optimizer.param_groups[0]["lr"]
@@ -295,6 +350,24 @@ class BatchedDQN:
             int(generators[k].integers(counts[k])) if explore[k] else greedy[k]
             for k in range(len(generators))
         ]
+
+    def _vector_actions(self, observations: np.ndarray) -> np.ndarray:
+        """(K, n): ``DQN.act_batch`` of every seed on its sub-envs, from its own generator."""
+        generators, counts = self._explore_rngs, self._action_counts
+        actions = np.zeros((len(generators), self.num_envs), dtype=np.int64)
+        if self.num_timesteps < self.config.learning_starts:
+            for k, rng in enumerate(generators):
+                actions[k] = [rng.integers(counts[k]) for _ in range(self.num_envs)]
+            return actions
+        epsilon = self.learners_[0].exploration(self.num_timesteps)
+        for k, rng in enumerate(generators):
+            explore = rng.random(self.num_envs) < epsilon
+            for row in np.flatnonzero(explore).tolist():
+                actions[k, row] = rng.integers(counts[k])
+            greedy = np.flatnonzero(~explore)
+            if greedy.size:
+                actions[k, greedy] = greedy_rows(self._seed_layers[k], observations[k], greedy)
+        return actions
 
     # -- learning -------------------------------------------------------------------------
     def _next_values(self, next_observations: torch.Tensor) -> torch.Tensor:
@@ -339,9 +412,14 @@ class BatchedDQN:
         rows = np.stack(
             [learner.replay_buffer.sample_indices(gradient_steps * batch) for learner in learners]
         )
-        index = torch.from_numpy(rows)
-        seeds = torch.arange(len(learners)).unsqueeze(1)
-        data = {name: tensor[seeds, index] for name, tensor in self._tensors.items()}
+        capacity = learners[0].replay_buffer.capacity
+        flat = torch.from_numpy((rows + capacity * np.arange(len(learners))[:, None]).reshape(-1))
+        data = {  # seed k's rows of its own window: (K, steps x batch, ...)
+            name: tensor.reshape(-1, *tensor.shape[2:]).index_select(0, flat).reshape(
+                *rows.shape, *tensor.shape[2:]
+            )
+            for name, tensor in self._tensors.items()
+        }
         schedule = learners[0].learning_rate_schedule
         if schedule is not None:
             for group in self.optimizer.param_groups:
@@ -467,6 +545,40 @@ class BatchedDQN:
         if step > config.learning_starts and step % config.train_freq == 0:
             self._train(config.train_freq if config.gradient_steps == -1 else config.gradient_steps)
 
+    def _vector_step(self) -> None:
+        """One vector step of every seed (n environment steps each), as ``DQN.update_batch``."""
+        assert self.vectors is not None
+        learners, storage, n = self.learners_, self.storage, self.num_envs
+        observations = self.vectors.observations()
+        actions = self._vector_actions(observations)
+        next_observations, rewards, terminated, ended = self.vectors.step(actions)
+        buffer = learners[0].replay_buffer
+        rows = (buffer.position + np.arange(n)) % buffer.capacity  # sub-env order
+        storage["observations"][:, rows] = observations.reshape(
+            storage["observations"][:, rows].shape
+        )
+        storage["actions"][:, rows] = actions.reshape(storage["actions"][:, rows].shape)
+        storage["rewards"][:, rows] = rewards
+        storage["next_observations"][:, rows] = next_observations.reshape(
+            storage["next_observations"][:, rows].shape
+        )
+        storage["terminated"][:, rows] = terminated
+        self.vectors.book(rewards, ended)
+        position = (buffer.position + n) % buffer.capacity
+        size = min(buffer.size + n, buffer.capacity)
+        for learner in learners:
+            learner.replay_buffer.position, learner.replay_buffer.size = position, size
+        self.num_timesteps += n
+        self.num_vector_steps += 1
+        config, count = self.config, self.num_vector_steps
+        if count % max(config.target_update_interval // n, 1) == 0:
+            self._update_target()
+        if count % config.train_freq:
+            return
+        collected, self.round_start = self.num_timesteps - self.round_start, self.num_timesteps
+        if self.num_timesteps > config.learning_starts:
+            self._train(collected if config.gradient_steps == -1 else config.gradient_steps)
+
     def learn(
         self,
         total_steps: int,
@@ -481,18 +593,21 @@ class BatchedDQN:
         returning False stops every seed there. ``learn(a); learn(b)`` equals ``learn(a + b)``.
         """
         budget = Budget.of(check_integer(total_steps, "total_steps", minimum=0), None)
-        goal = self.num_timesteps + int(budget.total_steps or 0)
+        overshoot = self.learners_[0].progress.overshoot if self.vector else 0
+        goal = self.num_timesteps - overshoot + int(budget.total_steps or 0)
         points = None if callback is None else CallbackPoints(callback)
         if callback is not None and callback(self) is False:
             return self
-        bar = tqdm(total=goal - self.num_timesteps, unit="step", disable=not progress)
+        step = self._vector_step if self.vector else self._step
+        bar = tqdm(total=max(goal - self.num_timesteps, 0), unit="step", disable=not progress)
         try:
             while self.num_timesteps < goal:
-                self._step()
-                bar.update(1)
+                old = self.num_timesteps
+                step()
+                bar.update(self.num_timesteps - old)
                 if (
                     points is not None
-                    and points.at_step(self.num_timesteps)
+                    and points.crossed(old, self.num_timesteps)
                     and callback(self) is False  # type: ignore[misc]
                 ):
                     break
@@ -500,6 +615,11 @@ class BatchedDQN:
             bar.close()
             if self.cartpoles is not None:
                 self.cartpoles.write_back()
+            if self.vectors is not None:
+                self.vectors.write_back()
+                for learner in self.learners_:
+                    learner.progress.overshoot = max(0, self.num_timesteps - goal)
+                    learner.progress.episode_overshoot = 0
         return self
 
     def __repr__(self) -> str:

@@ -141,7 +141,7 @@ def test_learners_that_cannot_step_together_are_refused():
     with pytest.raises(ValueError, match="make_env must be"):
         BatchedDQN(3, [0])
     vector = DQN(gym.make_vec("CartPole-v1", num_envs=2, vectorization_mode="sync"), **SMALL)
-    with pytest.raises(ValueError, match="learner 0 learns from a vector env"):
+    with pytest.raises(ValueError, match=r"autoreset mode NextStep.*SAME_STEP"):
         BatchedDQN.from_learners([vector])
     with pytest.raises(ValueError, match="total_steps"):
         BatchedDQN(cartpole, [0], **SMALL).learn(-1)
