@@ -4,12 +4,14 @@ PureJaxRL's own purejaxrl/dqn.py (CartPole-v1, 10 envs, 500,000 steps, one gradi
 of batch 128 every 10 env steps, a 120-84 MLP, target synced every 500 steps, epsilon 1 to
 0.05 over 250,000 steps, Adam 2.5e-4, squared error) runs in its own JAX environment
 through ``purejaxrl_driver.py``: one seed, then 16 seeds vmapped in one jit. rlcore's DQN
-runs the same settings in this process with one torch thread, on ``gymnasium.make_vec(
-"CartPole-v1", 10)`` (the NumPy-vectorized CartPole), one seed and then 16 seeds one after
-another (``BatchedDQN`` batches seeds of single envs, not vector envs). The table gives wall
-times (JAX's with and without its compile) and the final returns: for PureJaxRL its own
-metric (each env's last finished episode, averaged over the 10 envs, at the last step), for
-rlcore the same (its last 10 training episodes) and a 20-episode greedy evaluation.
+runs the same settings in this process: one seed as a user runs it, ``DQN`` on
+``gymnasium.make_vec("CartPole-v1", 10)`` (the NumPy-vectorized CartPole), and the 16 seeds
+as one ``BatchedDQN(..., num_envs=10)`` (each seed on its own SyncVectorEnv of 10 CartPoles,
+reset within the step as gymnax resets), with one torch thread and again with two (JAX uses
+both cores). The table gives wall times (JAX's with and without its compile) and the final
+returns: for PureJaxRL its own metric (each env's last finished episode, averaged over the
+10 envs, at the last step), for rlcore the same (its last 10 training episodes) and a
+20-episode greedy evaluation.
 
 Targets (the issue): rlcore at least as fast for one seed, at least 1.5x faster for 16
 seeds, with as many seeds reaching 500.
@@ -43,7 +45,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_dqn import ENV_ID, evaluate
 from common import print_table
 
-from rlcore.deep import DQN
+from rlcore.deep import DQN, BatchedDQN
 
 NUM_ENVS = 10
 #: PureJaxRL's dqn.py settings in rlcore's names (a vector env's train_freq and
@@ -92,6 +94,25 @@ def run_rlcore(seed: int, steps: int) -> dict[str, Any]:
     }
 
 
+def run_rlcore_batched(seeds: int, steps: int, threads: int) -> list[dict[str, Any]]:
+    """``seeds`` seeds of rlcore's DQN as one BatchedDQN, each on its own vector env of 10."""
+    torch.set_num_threads(threads)
+    start = time.perf_counter()
+    batch = BatchedDQN(ENV_ID, list(range(seeds)), num_envs=NUM_ENVS, horizon=steps,
+                       **PUREJAXRL).learn(steps)  # fmt: skip
+    wall = time.perf_counter() - start
+    torch.set_num_threads(1)
+    results = []
+    for learner in batch.learners:
+        last = learner.episode_returns[-NUM_ENVS:]
+        results.append({
+            "wall_s": wall,
+            "final_return": statistics.fmean(last) if last else 0.0,
+            "greedy": evaluate(learner.predict, 20, 20_000),
+        })  # fmt: skip
+    return results
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--jax-python", required=True, help="the JAX environment's python")
@@ -99,6 +120,8 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=16)
     parser.add_argument("--steps", type=int, default=500_000)
     parser.add_argument("--quick", action="store_true", help="50,000 steps, 2 seeds")
+    parser.add_argument("--threads", type=int, nargs="+", default=[1, 2],
+                        help="torch threads of the batched runs (default: 1, then 2)")
     args = parser.parse_args()
     seeds, steps = (2, 50_000) if args.quick else (args.seeds, args.steps)
     torch.set_num_threads(1)
@@ -107,10 +130,13 @@ def main() -> None:
     jax_many = run_purejaxrl(args.jax_python, args.purejaxrl, seeds, steps)
     print(f"# PureJaxRL, {seeds} seeds: {jax_many['compile_s']:.1f} s compile, "
           f"{jax_many['run_s']:.1f} s")  # fmt: skip
-    ours = []
-    for seed in range(seeds):
-        ours.append(result := run_rlcore(seed, steps))
-        print(f"# rlcore seed {seed}: {result['wall_s']:.1f} s, final {result['final_return']:.0f}")
+    one_seed = run_rlcore(0, steps)
+    print(f"# rlcore seed 0: {one_seed['wall_s']:.1f} s, final {one_seed['final_return']:.0f}")
+    batched = {}
+    for threads in args.threads:
+        batched[threads] = run_rlcore_batched(seeds, steps, threads)
+        print(f"# rlcore {seeds} seeds batched, {threads} torch thread(s): "
+              f"{batched[threads][0]['wall_s']:.1f} s")  # fmt: skip
     rows = []
     for name, result in (("PureJaxRL, 1 seed", jax_one), (f"PureJaxRL, {seeds} seeds vmapped",
                                                           jax_many)):  # fmt: skip
@@ -118,22 +144,27 @@ def main() -> None:
         finals = result["final_returns"]
         rows.append([name, result["seeds"], total, result["run_s"],
                      sum(f >= 500 for f in finals), statistics.median(finals), "-"])  # fmt: skip
-    one, many = ours[0]["wall_s"], sum(r["wall_s"] for r in ours)
-    for name, part in (("rlcore, 1 seed", ours[:1]), (f"rlcore, {seeds} seeds one by one", ours)):
+    runs = [("rlcore DQN, 1 seed, 1 torch thread", [one_seed], one_seed["wall_s"])]
+    runs += [(f"rlcore BatchedDQN, {seeds} seeds, {threads} torch thread(s)", part,
+              part[0]["wall_s"]) for threads, part in batched.items()]  # fmt: skip
+    for name, part, wall in runs:
         finals = [r["final_return"] for r in part]
-        rows.append([name, len(part), sum(r["wall_s"] for r in part), "-",
-                     sum(f >= 500 for f in finals), statistics.median(finals),
-                     sum(r["greedy"] >= 475 for r in part)])  # fmt: skip
+        rows.append([name, len(part), wall, "-", sum(f >= 500 for f in finals),
+                     statistics.median(finals), sum(r["greedy"] >= 475 for r in part)])  # fmt: skip
     print(f"\nCartPole-v1 at PureJaxRL's DQN settings, {NUM_ENVS} envs, {steps} steps per seed; "
-          f"JAX {jax_one['jax']} on {jax_one['devices']}, rlcore one torch thread\n")  # fmt: skip
+          f"JAX {jax_one['jax']} on {jax_one['devices']}\n")  # fmt: skip
     print_table(["run", "seeds", "wall s", "wall s without compile", "final 500",
                  "median final", "greedy >= 475"], rows)  # fmt: skip
     jax_one_total = jax_one["compile_s"] + jax_one["run_s"]
     jax_many_total = jax_many["compile_s"] + jax_many["run_s"]
+    one = one_seed["wall_s"]
     print(f"\none seed: rlcore {one:.1f} s, PureJaxRL {jax_one_total:.1f} s: rlcore is "
           f"{jax_one_total / one:.2f}x PureJaxRL's speed (target >= 1)")
-    print(f"{seeds} seeds: rlcore {many:.1f} s, PureJaxRL {jax_many_total:.1f} s: rlcore is "
-          f"{jax_many_total / many:.2f}x PureJaxRL's speed (target >= 1.5)")
+    for threads, part in batched.items():
+        many = part[0]["wall_s"]
+        print(f"{seeds} seeds, {threads} torch thread(s): rlcore {many:.1f} s, PureJaxRL "
+              f"{jax_many_total:.1f} s: rlcore is {jax_many_total / many:.2f}x PureJaxRL's "
+              "speed (target >= 1.5)")
 
 
 if __name__ == "__main__":

@@ -29,14 +29,14 @@ touches nothing else in the process.
 from __future__ import annotations
 
 import weakref
-from typing import Any
+from typing import Any, cast
 
 import numba
 import numba.typed
 import numpy as np
 import torch
 
-__all__ = ["MOMENTS", "flush_subnormal_moments"]
+__all__ = ["MOMENTS", "KeptAdam", "flush_subnormal_moments"]
 
 #: The moment buffers of torch's Adam, per parameter.
 MOMENTS = ("exp_avg", "exp_avg_sq")
@@ -66,6 +66,63 @@ def flush_subnormal_moments(optimizer: torch.optim.Optimizer) -> None:
         arrays = numba.typed.List([moment.detach().numpy().reshape(-1) for moment in moments])
         cached = _ARRAYS[optimizer] = (key, arrays)
     _flush(cached[1])
+
+
+class KeptAdam:
+    """A fused CPU Adam stepped with its bookkeeping done once, then its moments flushed.
+
+    ``torch.optim.Adam.step`` gathers at every step each parameter's gradient, moments and
+    step count (``_init_group``), groups them by device, and adds 1 to each parameter's
+    step-count tensor separately before its one kernel call; over the 20 to 70 stacked
+    tensors of :class:`~rlcore.deep.BatchedDQN` that is a tenth of a millisecond or more a
+    step. :meth:`step` takes the first step through ``optimizer.step()`` (which creates the
+    state), then keeps the state's tensors, makes the step counts views of one tensor (one
+    addition counts them all), and calls the kernel ``optimizer.step()`` calls
+    (``torch._fused_adam_``) with its arguments: the same floats (tests/deep/test_adam.py;
+    the batched tests compare every seed with ``DQN``, which steps through
+    ``optimizer.step()``). For an optimizer nothing else steps or reloads: one parameter
+    group, no amsgrad, weight decay or maximize.
+    """
+
+    def __init__(self, optimizer: torch.optim.Adam) -> None:
+        (group,) = optimizer.param_groups
+        if not group["fused"] or group["amsgrad"] or group["weight_decay"] or group["maximize"]:
+            raise ValueError("KeptAdam steps a fused Adam without amsgrad, decay or maximize")
+        self.optimizer = optimizer
+        self._params: list[torch.Tensor] = list(group["params"])
+        self._moments: tuple[list[torch.Tensor], list[torch.Tensor]] | None = None
+        self._counts = torch.zeros(0)  # every parameter's step count, one tensor
+        self._steps: list[torch.Tensor] = []  # views of it, the state's "step"s
+        self._arrays: Any = None
+
+    def _keep(self) -> None:
+        states = [self.optimizer.state[p] for p in self._params]
+        self._moments = ([s["exp_avg"] for s in states], [s["exp_avg_sq"] for s in states])
+        self._counts = torch.stack([state["step"] for state in states])
+        self._steps = list(self._counts.unbind(0))
+        for state, step in zip(states, self._steps, strict=True):
+            state["step"] = step
+        moments = [*self._moments[0], *self._moments[1]]
+        self._arrays = numba.typed.List([m.detach().numpy().reshape(-1) for m in moments])
+
+    def step(self) -> None:
+        """One Adam step of every parameter from its ``grad``, then the subnormal flush."""
+        if self._moments is None:
+            self.optimizer.step()
+            flush_subnormal_moments(self.optimizer)
+            self._keep()
+            return
+        group = self.optimizer.param_groups[0]
+        beta1, beta2 = group["betas"]
+        grads = cast(list[torch.Tensor], [p.grad for p in self._params])
+        with torch.no_grad():  # as optimizer.step() runs it
+            self._counts.add_(1)
+            torch._fused_adam_(
+                self._params, grads, *self._moments, [], self._steps, amsgrad=False,
+                lr=group["lr"], beta1=beta1, beta2=beta2, weight_decay=0.0, eps=group["eps"],
+                maximize=False, grad_scale=None, found_inf=None,
+            )  # fmt: skip
+        _flush(self._arrays)
 
 
 @numba.njit(cache=True, nogil=True)

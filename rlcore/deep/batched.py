@@ -33,7 +33,9 @@ again, so a batch resumes exactly.
 
 What it batches: the ``shared`` layout on a Box observation space with Discrete actions (the
 DQN of Mnih et al., and CartPole's), uniform replay, a step budget. Anything else is refused
-with the reason, and runs seed by seed.
+with the reason, and runs seed by seed. Each seed may instead learn from its own vector env
+(``num_envs=n``; SAME_STEP or DISABLED autoresets), as ``DQN`` learns from one:
+:mod:`rlcore.deep.batched_vector`.
 
 Shapes: K seeds, B a batch, D the observation size, A the number of actions; the stacked
 weights (K, out, in), biases (K, 1, out), replay storage (K, capacity, ...).
@@ -52,8 +54,8 @@ from gymnasium.vector import AutoresetMode
 from tqdm import tqdm
 
 from rlcore.budget import Budget, CallbackPoints
-from rlcore.deep.adam import flush_subnormal_moments
-from rlcore.deep.batched_vector import VectorSeeds, greedy_rows, lockstep_refusal
+from rlcore.deep.adam import KeptAdam
+from rlcore.deep.batched_vector import VectorSeeds, lockstep_refusal
 from rlcore.deep.config import DQNConfig, batch_refusal
 from rlcore.deep.dqn import DQN
 from rlcore.deep.loop import begin_episode
@@ -246,6 +248,7 @@ class BatchedDQN:
         self.parameters = self.online.leaves
         group = learners[0].optimizer.param_groups[0]
         self.optimizer = torch.optim.Adam(self.parameters, lr=group["lr"], fused=True)
+        self._adam = KeptAdam(self.optimizer)
         self.online.stack_adam_state(self.optimizer, [
             [learner.optimizer.state.get(p) for p in self._seed_parameters(learner)]
             for learner in learners
@@ -259,11 +262,8 @@ class BatchedDQN:
         self._numpy_layers = [
             (values[i], values[i + 1].transpose(0, 2, 1)) for i in range(0, len(values), 2)
         ]
-        # each seed's (W (out, in), b (out,)), as DQN acts on a vector env with them
-        self._seed_layers = [
-            [(values[i][k], values[i + 1][k, 0]) for i in range(0, len(values), 2)]
-            for k in range(len(self.learners_) if self.vector else 0)
-        ]
+        # (W (K, out, in), b (K, 1, out)): the seeds' greedy actions on their vector envs
+        self._stacked_layers = [(values[i], values[i + 1]) for i in range(0, len(values), 2)]
 
     def _seed_parameters(self, learner: DQN) -> list[torch.Tensor]:
         """One learner's online parameters in the order of ``self.online``."""
@@ -351,24 +351,6 @@ class BatchedDQN:
             for k in range(len(generators))
         ]
 
-    def _vector_actions(self, observations: np.ndarray) -> np.ndarray:
-        """(K, n): ``DQN.act_batch`` of every seed on its sub-envs, from its own generator."""
-        generators, counts = self._explore_rngs, self._action_counts
-        actions = np.zeros((len(generators), self.num_envs), dtype=np.int64)
-        if self.num_timesteps < self.config.learning_starts:
-            for k, rng in enumerate(generators):
-                actions[k] = [rng.integers(counts[k]) for _ in range(self.num_envs)]
-            return actions
-        epsilon = self.learners_[0].exploration(self.num_timesteps)
-        for k, rng in enumerate(generators):
-            explore = rng.random(self.num_envs) < epsilon
-            for row in np.flatnonzero(explore).tolist():
-                actions[k, row] = rng.integers(counts[k])
-            greedy = np.flatnonzero(~explore)
-            if greedy.size:
-                actions[k, greedy] = greedy_rows(self._seed_layers[k], observations[k], greedy)
-        return actions
-
     # -- learning -------------------------------------------------------------------------
     def _next_values(self, next_observations: torch.Tensor) -> torch.Tensor:
         """V(s') per seed: (K, B)."""
@@ -403,8 +385,8 @@ class BatchedDQN:
         self.online.backward(grad)
         if self.config.max_grad_norm is not None:
             self.online.clip_grad_norms(self.config.max_grad_norm)
-        self.optimizer.step()
-        flush_subnormal_moments(self.optimizer)
+        self._adam.step()  # then the subnormal moments flushed, as in DQN
+        self.online.changed()
         return losses, q.mean(dim=1)
 
     def _train(self, gradient_steps: int) -> None:
@@ -475,6 +457,7 @@ class BatchedDQN:
                         target.copy_(online)
                     else:
                         target.lerp_(online, tau)
+        self.target.changed()
         self._synced_at = self.num_gradient_steps
 
     def _begin(self, k: int, learner: DQN) -> Any:
@@ -550,7 +533,7 @@ class BatchedDQN:
         assert self.vectors is not None
         learners, storage, n = self.learners_, self.storage, self.num_envs
         observations = self.vectors.observations()
-        actions = self._vector_actions(observations)
+        actions = self.vectors.actions(observations, self._stacked_layers, self.num_timesteps)
         next_observations, rewards, terminated, ended = self.vectors.step(actions)
         buffer = learners[0].replay_buffer
         rows = (buffer.position + np.arange(n)) % buffer.capacity  # sub-env order

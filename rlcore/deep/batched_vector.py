@@ -108,6 +108,30 @@ class VectorSeeds:
                     self.cartpoles.started(index)
         return self._now
 
+    def actions(
+        self, observations: np.ndarray, layers: list[tuple[np.ndarray, np.ndarray]], step: int
+    ) -> np.ndarray:
+        """(K, n): each seed's ``DQN.act_batch`` at ``step``, drawn from its own generator.
+
+        ``layers`` are the K seeds' stacked (W, b), as :func:`greedy_actions` takes them.
+        """
+        first = self.learners[0]
+        generators = [learner.explore_rng for learner in self.learners]
+        counts = [int(learner.action_space.n) for learner in self.learners]
+        actions = np.zeros((len(generators), self.num_envs), dtype=np.int64)
+        if step < first.config.learning_starts:
+            for k, rng in enumerate(generators):
+                actions[k] = [rng.integers(counts[k]) for _ in range(self.num_envs)]
+            return actions
+        epsilon = first.exploration(step)
+        explore = np.stack([rng.random(self.num_envs) < epsilon for rng in generators])
+        for k, row in zip(*np.nonzero(explore), strict=True):  # seed by seed, in row order
+            actions[k, row] = generators[k].integers(counts[k])
+        if not explore.all():
+            greedy = greedy_actions(layers, observations, ~explore)
+            actions[~explore] = greedy[~explore]
+        return actions
+
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Step every sub-env; (s' (K, n, D), rewards (K, n), terminated (K, n), ended (K, n)).
 
@@ -181,25 +205,35 @@ class VectorSeeds:
             progress.episode_lengths[:] = self._lengths[k]
 
 
-def greedy_rows(
-    layers: list[tuple[np.ndarray, np.ndarray]], observations: np.ndarray, rows: np.ndarray
+def greedy_actions(
+    layers: list[tuple[np.ndarray, np.ndarray]], observations: np.ndarray, greedy: np.ndarray
 ) -> np.ndarray:
-    """Arg max_a Q(s, a) of one seed's ``rows``, with the products ``DQN`` acts with.
+    """Arg max_a Q(s, a) of every seed's ``greedy`` rows, with the products ``DQN`` acts with.
 
-    One row: ``W @ x + b`` (``SharedQNetwork.numpy_q_values``, which ``DQN.predict`` uses);
-    more: ``X @ W^T + b`` (``DQN._greedy_actions``). ``layers`` are the seed's (W, b).
+    ``layers`` are the K seeds' (W (K, out, in), b (K, 1, out)); ``observations`` (K, n, D);
+    ``greedy`` (K, n) bool. Returns (K, n) (0 where not greedy). Seed k's m greedy rows get
+    what ``DQN.act_batch`` computes for them: for one row ``W @ x + b`` (``predict``), for
+    more ``X @ W^T + b`` (``_greedy_actions``), whose floats depend on m (BLAS picks its
+    kernels by shape). So seeds with as many greedy rows go through one stacked product,
+    which is that product slice by slice.
     """
+    count, n = greedy.shape
+    actions = np.zeros((count, n), dtype=np.int64)
+    sizes = greedy.sum(axis=1)
     last = len(layers) - 1
-    if rows.size == 1:
-        x = observations[rows[0]].reshape(-1)
+    for size in np.unique(sizes[sizes > 0]).tolist():
+        group = np.flatnonzero(sizes == size)
+        whole = group.size == count
+        x = observations[group][greedy[group]].reshape(group.size, size, -1)
         for index, (weight, bias) in enumerate(layers):
-            x = weight @ x + bias
+            w, b = (weight, bias) if whole else (weight[group], bias[group])
+            if size == 1:  # (G, out, in) @ (G, in, 1): W @ x slice by slice
+                x = np.matmul(w, x.reshape(group.size, -1, 1)) + b.transpose(0, 2, 1)
+            else:
+                x = np.matmul(x, w.transpose(0, 2, 1)) + b
             if index < last:
                 x = np.maximum(x, 0.0)
-        return np.array([np.argmax(x)])
-    hidden = observations[rows].reshape(rows.size, -1)
-    for index, (weight, bias) in enumerate(layers):
-        hidden = hidden @ weight.T + bias
-        if index < last:
-            hidden = np.maximum(hidden, 0.0)
-    return np.argmax(hidden, axis=1)
+        chosen = actions[group]
+        chosen[greedy[group]] = np.argmax(x.reshape(group.size, size, -1), axis=2).reshape(-1)
+        actions[group] = chosen
+    return actions

@@ -126,10 +126,19 @@ class Slot:
         for leaf in self.leaves:
             leaf.requires_grad_(trained)
         self._grad: torch.Tensor | None = None
+        self._joined: torch.Tensor | None = None  # the split leaves' values, until changed
 
     def value(self) -> torch.Tensor:
-        """(K, *shape), the leaf itself where stacked."""
-        return torch.cat(self.leaves) if self.split else self.leaves[0]
+        """(K, *shape): the leaf itself where stacked, else a copy kept until :meth:`changed`."""
+        if not self.split:
+            return self.leaves[0]
+        if self._joined is None:
+            self._joined = torch.cat(self.leaves)
+        return self._joined
+
+    def changed(self) -> None:
+        """Say that the leaves' values changed (an optimizer step, a copy into them)."""
+        self._joined = None
 
     def seed(self, k: int) -> torch.Tensor:
         """Seed k's part."""
@@ -183,6 +192,11 @@ class StackedMLP:
     def leaves(self) -> list[torch.Tensor]:
         """Every tensor the optimizer steps, slot by slot."""
         return [leaf for slot in self.slots for leaf in slot.leaves]
+
+    def changed(self) -> None:
+        """Say that the parameters changed: call after every step of them or copy into them."""
+        for slot in self.slots:
+            slot.changed()
 
     def write_seed(self, k: int, layers: list[torch.nn.Linear]) -> None:
         """Copy seed k's weights and biases into one network's ``layers``."""

@@ -71,3 +71,40 @@ def test_a_dqn_run_that_flushes_ends_with_the_weights_of_one_that_does_not(monke
                             strict=True):  # fmt: skip
         assert torch.equal(ours, theirs)
     assert flushing.episode_returns == plain.episode_returns
+
+
+def test_kept_adam_steps_as_optimizer_step_then_flushes():
+    torch.manual_seed(0)
+    shapes = [(3, 5), (1, 7), (16,)]
+    twins = [[torch.nn.Parameter(torch.randn(s)) for s in shapes] for _ in range(2)]
+    for a, b in zip(*twins, strict=True):
+        b.data.copy_(a.data)
+    plain = torch.optim.Adam(twins[0], lr=1e-2, fused=True)
+    kept_optimizer = torch.optim.Adam(twins[1], lr=1e-2, fused=True)
+    kept = adam.KeptAdam(kept_optimizer)
+    for step in range(30):
+        if step == 10:  # a schedule's new step size is read at every step
+            plain.param_groups[0]["lr"] = kept_optimizer.param_groups[0]["lr"] = 3e-3
+        gradients = [torch.randn(s) * (step % 3) for s in shapes]  # zeros every third step
+        for a, b, g in zip(*twins, gradients, strict=True):
+            a.grad, b.grad = g.clone(), g.clone()
+        plain.step()
+        adam.flush_subnormal_moments(plain)
+        kept.step()
+    for a, b in zip(*twins, strict=True):
+        assert torch.equal(a, b)
+        for name in ("exp_avg", "exp_avg_sq", "step"):
+            assert torch.equal(plain.state[a][name], kept_optimizer.state[b][name])
+    kept_optimizer.state[twins[1][0]]["exp_avg"][0, 0] = 1e-40
+    for b in twins[1]:
+        b.grad.zero_()
+    kept.step()  # 0.9 x 1e-40 is subnormal
+    assert kept_optimizer.state[twins[1][0]]["exp_avg"][0, 0].item() == 0.0
+
+
+def test_kept_adam_refuses_what_it_does_not_step():
+    parameter = torch.nn.Parameter(torch.zeros(2))
+    with pytest.raises(ValueError, match="fused Adam"):
+        adam.KeptAdam(torch.optim.Adam([parameter]))
+    with pytest.raises(ValueError, match="fused Adam"):
+        adam.KeptAdam(torch.optim.Adam([parameter], fused=True, weight_decay=0.1))
