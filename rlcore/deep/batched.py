@@ -9,7 +9,7 @@ weights (K, out, in), evaluated with batched matrix products and a backward pass
 out in kept buffers (:mod:`rlcore.deep.stacked`); one Adam over the stacked parameters
 (Adam is elementwise, so it is K independent Adams); the gradient clipped per seed; the K
 greedy actions of a step in one batched NumPy product; K CartPole envs stepped as one
-compiled computation (:class:`rlcore.envs.cartpoles.CartPoles`), other envs one by one.
+compiled computation, other envs one by one (:mod:`rlcore.deep.batched_envs`).
 
 Each seed is a real independent run, and the same run as ``DQN(env, seed=s).learn(n)``: a
 slice of a batched product is, float for float, the product of one network (forward and
@@ -35,7 +35,7 @@ What it batches: the ``shared`` layout on a Box observation space with Discrete 
 DQN of Mnih et al., and CartPole's), uniform replay, a step budget. Anything else is refused
 with the reason, and runs seed by seed. Each seed may instead learn from its own vector env
 (``num_envs=n``; SAME_STEP or DISABLED autoresets), as ``DQN`` learns from one:
-:mod:`rlcore.deep.batched_vector`.
+:mod:`rlcore.deep.batched_envs`.
 
 Shapes: K seeds, B a batch, D the observation size, A the number of actions; the stacked
 weights (K, out, in), biases (K, 1, out), replay storage (K, capacity, ...).
@@ -43,27 +43,23 @@ weights (K, out, in), biases (K, 1, out), replay storage (K, capacity, ...).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch
-from gymnasium.vector import AutoresetMode
 from tqdm import tqdm
 
 from rlcore.budget import Budget, CallbackPoints
 from rlcore.deep.adam import KeptAdam
-from rlcore.deep.batched_vector import VectorSeeds, lockstep_refusal
+from rlcore.deep.batched_envs import SingleSeeds, VectorSeeds, lockstep_refusal, vector_env
 from rlcore.deep.config import DQNConfig, batch_refusal
 from rlcore.deep.dqn import DQN
-from rlcore.deep.loop import begin_episode
 from rlcore.deep.losses import mean_loss_and_gradient, td_targets
 from rlcore.deep.networks import SharedQNetwork
 from rlcore.deep.replay import DEFAULT_MEMORY_LIMIT, FIELDS
 from rlcore.deep.stacked import StackedMLP
-from rlcore.envs.cartpoles import CartPoles, cartpoles_refusal
 from rlcore.validation import check_integer
 
 __all__ = ["BatchedDQN", "batch_refusal", "vector_env"]
@@ -92,16 +88,6 @@ def _keep_freed_memory() -> None:
         libc.mallopt(-2, _TOP_PAD)  # M_TOP_PAD
     except (OSError, AttributeError):  # pragma: no cover - not glibc
         return
-
-
-def vector_env(env_id: str, num_envs: int) -> gym.vector.VectorEnv[Any, Any, Any]:
-    """The vector env of ``BatchedDQN(env_id, seeds, num_envs=n)``'s seeds.
-
-    Sub-envs ``gymnasium.make(env_id)`` in a SyncVectorEnv that resets an ended sub-env
-    within the step (SAME_STEP), so every sub-env makes a transition at every vector step.
-    """
-    return gym.make_vec(env_id, num_envs, vectorization_mode="sync",
-                        vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP})  # fmt: skip
 
 
 def _envs(learner: DQN) -> str:
@@ -213,26 +199,16 @@ class BatchedDQN:
         self.num_timesteps = first.num_timesteps
         self.num_gradient_steps = first.num_gradient_steps
         self.vector = first.vector
-        """Whether each seed learns from a vector env (:mod:`rlcore.deep.batched_vector`)."""
+        """Whether each seed learns from a vector env (:mod:`rlcore.deep.batched_envs`)."""
         self._stack_networks(learners)
         self._stack_replay(learners)
-        self._explore_rngs = [learner.explore_rng for learner in learners]
-        self._action_counts = [int(learner.action_space.n) for learner in learners]
         self.num_envs = first.num_envs
         self.num_vector_steps = first.num_vector_steps
         self.round_start = first.round_start
-        self.vectors = VectorSeeds(learners) if self.vector else None
-        envs = [learner.env for learner in learners]
-        self.cartpoles = (
-            CartPoles(envs)
-            if not self.vector and all(cartpoles_refusal(env) is None for env in envs)
-            else None
+        self.envs: SingleSeeds | VectorSeeds = (
+            VectorSeeds(learners) if self.vector else SingleSeeds(learners)
         )
-        """CartPole envs stepped as one computation (:mod:`rlcore.envs.cartpoles`), or None."""
-        if self.cartpoles is not None:
-            for k, learner in enumerate(learners):
-                if learner.progress.observation is not None:  # an episode in progress
-                    self.cartpoles.started(k)
+        """The K seeds' envs (:mod:`rlcore.deep.batched_envs`)."""
 
     def _linear_layers(self, network: torch.nn.Module) -> list[torch.nn.Linear]:
         if not isinstance(network, SharedQNetwork):  # pragma: no cover - batch_refusal's job
@@ -300,10 +276,7 @@ class BatchedDQN:
 
     def sync(self) -> None:
         """Write the batch's state into its K learners (weights, Adam, replay, envs, counts)."""
-        if self.cartpoles is not None:
-            self.cartpoles.write_back()
-        if self.vectors is not None:
-            self.vectors.write_back()
+        self.envs.write_back()
         with torch.no_grad():
             for k, learner in enumerate(self.learners_):
                 self.online.write_seed(k, self._linear_layers(learner.q_network))
@@ -335,21 +308,6 @@ class BatchedDQN:
             if index < last:
                 x = np.maximum(x, 0.0)
         return x[:, :, 0]
-
-    def _actions(self, observations: list[Any]) -> list[int]:
-        """Each seed's epsilon-greedy action, drawing from its own generator as DQN.act does."""
-        generators, counts = self._explore_rngs, self._action_counts
-        if self.num_timesteps < self.config.learning_starts:
-            return [int(rng.integers(n)) for rng, n in zip(generators, counts, strict=True)]
-        epsilon = self.learners_[0].exploration(self.num_timesteps)
-        explore = [rng.random() < epsilon for rng in generators]
-        if all(explore):
-            return [int(rng.integers(n)) for rng, n in zip(generators, counts, strict=True)]
-        greedy = self.q_values(np.stack(observations)).argmax(axis=1).tolist()  # first max
-        return [
-            int(generators[k].integers(counts[k])) if explore[k] else greedy[k]
-            for k in range(len(generators))
-        ]
 
     # -- learning -------------------------------------------------------------------------
     def _next_values(self, next_observations: torch.Tensor) -> torch.Tensor:
@@ -460,42 +418,15 @@ class BatchedDQN:
         self.target.changed()
         self._synced_at = self.num_gradient_steps
 
-    def _begin(self, k: int, learner: DQN) -> Any:
-        observation = begin_episode(learner)
-        if self.cartpoles is not None:
-            self.cartpoles.started(k)
-        return observation
-
-    def _step_envs(self, actions: list[int]) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray]:
-        """Every seed's env stepped: next observations, rewards, terminated, truncated."""
-        if self.cartpoles is not None:
-            return self.cartpoles.step(np.asarray(actions, dtype=np.int64))
-        count = len(self.learners_)
-        observations: list[Any] = []
-        rewards = np.zeros(count)
-        terminated, truncated = np.zeros(count, bool), np.zeros(count, bool)
-        for k, learner in enumerate(self.learners_):
-            observation, reward, terminated[k], truncated[k], _ = learner.env.step(actions[k])
-            observations.append(observation)
-            rewards[k] = float(reward)
-            if not math.isfinite(rewards[k]):
-                raise ValueError(
-                    f"reward {float(rewards[k])!r} of seed {learner.seed} at step "
-                    f"{self.num_timesteps + 1} is not finite"
-                )
-        return observations, rewards, terminated, truncated
-
     def _step(self) -> None:
         """One environment step of every seed, then training and target sync when due."""
+        assert isinstance(self.envs, SingleSeeds)
         learners, storage = self.learners_, self.storage
-        observations = [
-            learner.progress.observation
-            if learner.progress.observation is not None
-            else self._begin(k, learner)
-            for k, learner in enumerate(learners)
-        ]
-        actions = self._actions(observations)
-        next_observations, rewards, terminated, truncated = self._step_envs(actions)
+        observations = self.envs.observations()
+        actions = self.envs.actions(observations, self.q_values, self.num_timesteps)
+        next_observations, rewards, terminated, truncated = self.envs.step(
+            actions, self.num_timesteps
+        )
         row = learners[0].replay_buffer.position
         storage["observations"][:, row] = np.asarray(observations).reshape(
             storage["observations"][:, row].shape
@@ -506,17 +437,7 @@ class BatchedDQN:
             storage["next_observations"][:, row].shape
         )
         storage["terminated"][:, row] = terminated
-        ended, gains = (terminated | truncated).tolist(), rewards.tolist()
-        for k, learner in enumerate(learners):
-            progress = learner.progress
-            progress.actions.append(actions[k])
-            progress.episode_return += gains[k]
-            if ended[k]:
-                progress.returns.append(progress.episode_return)
-                progress.lengths.append(len(progress.actions))
-                progress.observation = None
-            else:
-                progress.observation = next_observations[k]
+        self.envs.book(actions, rewards, terminated | truncated, next_observations)
         capacity = learners[0].replay_buffer.capacity  # the same window in every seed
         position, size = (row + 1) % capacity, min(learners[0].replay_buffer.size + 1, capacity)
         for learner in learners:
@@ -530,11 +451,13 @@ class BatchedDQN:
 
     def _vector_step(self) -> None:
         """One vector step of every seed (n environment steps each), as ``DQN.update_batch``."""
-        assert self.vectors is not None
+        assert isinstance(self.envs, VectorSeeds)
         learners, storage, n = self.learners_, self.storage, self.num_envs
-        observations = self.vectors.observations()
-        actions = self.vectors.actions(observations, self._stacked_layers, self.num_timesteps)
-        next_observations, rewards, terminated, ended = self.vectors.step(actions)
+        observations = self.envs.observations()
+        actions = self.envs.actions(observations, self._stacked_layers, self.num_timesteps)
+        next_observations, rewards, terminated, ended = self.envs.step(
+            actions, self.num_timesteps
+        )
         buffer = learners[0].replay_buffer
         rows = (buffer.position + np.arange(n)) % buffer.capacity  # sub-env order
         storage["observations"][:, rows] = observations.reshape(
@@ -546,7 +469,7 @@ class BatchedDQN:
             storage["next_observations"][:, rows].shape
         )
         storage["terminated"][:, rows] = terminated
-        self.vectors.book(rewards, ended)
+        self.envs.book(rewards, ended)
         position = (buffer.position + n) % buffer.capacity
         size = min(buffer.size + n, buffer.capacity)
         for learner in learners:
@@ -596,10 +519,8 @@ class BatchedDQN:
                     break
         finally:
             bar.close()
-            if self.cartpoles is not None:
-                self.cartpoles.write_back()
-            if self.vectors is not None:
-                self.vectors.write_back()
+            self.envs.write_back()
+            if self.vector:
                 for learner in self.learners_:
                     learner.progress.overshoot = max(0, self.num_timesteps - goal)
                     learner.progress.episode_overshoot = 0

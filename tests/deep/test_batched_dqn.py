@@ -148,15 +148,20 @@ def test_learners_that_cannot_step_together_are_refused():
 
 
 class NaNReward(gym.Wrapper):
+    """NaN from the 5th step on."""
+
+    steps = 0
+
     def step(self, action):
-        observation, _, terminated, truncated, info = self.env.step(action)
-        return observation, float("nan"), terminated, truncated, info
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        self.steps += 1
+        return observation, float("nan") if self.steps >= 5 else reward, terminated, truncated, info
 
 
 def test_a_non_finite_reward_is_refused_naming_the_seed_and_step():
     batch = BatchedDQN(lambda: NaNReward(cartpole()), [8], **SMALL)
-    with pytest.raises(ValueError, match=r"reward nan of seed 8 at step 1 "):
-        batch.learn(5)
+    with pytest.raises(ValueError, match=r"reward nan of seed 8 at step 5 "):
+        batch.learn(10)
 
 
 def test_a_diverging_seed_is_named():

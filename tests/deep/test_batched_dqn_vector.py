@@ -9,6 +9,7 @@ torch = pytest.importorskip("torch")
 
 from rlcore.deep import DQN, BatchedDQN  # noqa: E402
 from rlcore.deep.batched import vector_env  # noqa: E402
+from rlcore.deep.batched_envs import VectorSeeds  # noqa: E402
 
 # 4 sub-envs: a vector step is 4 env steps; train_freq and target_update_interval count as
 # SB3's (docs/deep.md, "Vectorized environments"); a buffer of 301 rows wraps mid-step.
@@ -73,7 +74,7 @@ def test_each_seed_is_bit_identical_to_dqn_on_its_vector_env(settings, assert_sa
     # 1,202 steps: 301 vector steps, past learning_starts, mid-episode at the end; the
     # last vector step runs 2 steps past the budget.
     batch = BatchedDQN("CartPole-v1", [3, 0, 11], num_envs=N, **{**SMALL, **settings})
-    assert batch.vectors is not None and batch.vectors.cartpoles is not None  # compiled
+    assert isinstance(batch.envs, VectorSeeds) and batch.envs.cartpoles is not None  # compiled
     batch.learn(1202)
     for learner in batch.learners:
         assert learner.num_envs == N and learner.progress.overshoot == 2
@@ -83,7 +84,7 @@ def test_each_seed_is_bit_identical_to_dqn_on_its_vector_env(settings, assert_sa
 @pytest.mark.parametrize("mode", [AutoresetMode.SAME_STEP, AutoresetMode.DISABLED])
 def test_other_vector_envs_step_one_by_one_and_stay_identical(mode, assert_same_learner):
     batch = BatchedDQN(wrapped(mode), [2, 7], **SMALL)
-    assert batch.vectors is not None and batch.vectors.cartpoles is None
+    assert isinstance(batch.envs, VectorSeeds) and batch.envs.cartpoles is None
     batch.learn(800)
     for learner in batch.learners:
         assert_same_run(learner, alone(learner.seed, 800, wrapped(mode)), assert_same_learner)
@@ -138,8 +139,13 @@ def test_what_cannot_step_in_lockstep_is_refused():
 
 
 class NaNReward(gym.RewardWrapper):
+    """NaN from the 5th step on."""
+
+    steps = 0
+
     def reward(self, reward):
-        return float("nan")
+        self.steps += 1
+        return float("nan") if self.steps >= 5 else reward
 
 
 def test_a_non_finite_reward_is_refused_naming_the_seed_and_sub_env():
@@ -149,5 +155,6 @@ def test_a_non_finite_reward_is_refused_naming_the_seed_and_sub_env():
             autoreset_mode=AutoresetMode.SAME_STEP,
         )
 
-    with pytest.raises(ValueError, match=r"reward nan of seed 8's sub-env 0 after step 0"):
-        BatchedDQN(make, [8], **SMALL).learn(5)
+    # the 5th vector step of 2 sub-envs, after 8 steps
+    with pytest.raises(ValueError, match=r"reward nan of seed 8's sub-env 0 after step 8 "):
+        BatchedDQN(make, [8], **SMALL).learn(20)

@@ -1,41 +1,63 @@
-"""The K seeds of a :class:`~rlcore.deep.BatchedDQN` on vector envs: acting, stepping, booking.
+"""The envs of a :class:`~rlcore.deep.BatchedDQN`'s K seeds: acting, stepping, booking.
 
-Each seed learns from its own Gymnasium vector env of n sub-envs, as ``DQN(vector_env,
-seed=s)`` learns (docs/deep.md, "Vectorized environments"). For the K seeds to step in
-lockstep every sub-env must make a transition at every vector step, so the envs must reset
-ended sub-envs within the step (``AutoresetMode.SAME_STEP``) or leave it to the loop
-(``DISABLED``); with NEXT_STEP (Gymnasium's default) a sub-env's reset step is no transition,
-and the seeds' step counts (and with them their schedules) would part.
+Each seed learns from its own env as ``DQN(env, seed=s)`` learns from it: one
+``gymnasium.Env`` per seed (:class:`SingleSeeds`, as :func:`rlcore.deep.loop.run_loop` runs
+one), or one vector env of n sub-envs per seed (:class:`VectorSeeds`, as
+:func:`rlcore.deep.loop.run_vector_loop` runs one; docs/deep.md, "Vectorized environments").
+Both draw each seed's epsilon-greedy actions from its own generator in the single learner's
+order, take its greedy actions from the products the single learner acts with, and book its
+finished episodes in its own ``progress``; CartPole envs are stepped as one compiled
+computation (:class:`rlcore.envs.cartpoles.CartPoles`), other envs one by one.
 
-:class:`VectorSeeds` does for the K seeds what :func:`rlcore.deep.loop.run_vector_loop` and
-``DQN.act_batch`` do for one: each seed's epsilon-greedy actions drawn from its own generator
-in the same order, its greedy actions by the same NumPy products, its vector env stepped and
-sorted out by :func:`rlcore.envs.vector.step_vector_env`, its finished episodes booked in its
-own ``progress``. A ``SyncVectorEnv`` of ``gym.make("CartPole-v1")`` sub-envs in SAME_STEP
-mode (what ``BatchedDQN(..., num_envs=n)`` makes) is stepped as one compiled computation over
-all K x n cart-poles (:class:`rlcore.envs.cartpoles.CartPoles`), each sub-env reset with its
-own ``reset()`` as ``SyncVectorEnv.step`` resets it; the vector env's buffers of its last step
-(``env.step``'s return values) are not rewritten, its sub-envs are left as its steps leave them.
+For the K seeds on vector envs to step in lockstep every sub-env must make a transition at
+every vector step, so the envs must reset ended sub-envs within the step
+(``AutoresetMode.SAME_STEP``) or leave it to the loop (``DISABLED``); with NEXT_STEP
+(Gymnasium's default) a sub-env's reset step is no transition, and the seeds' step counts
+(and with them their schedules) would part. A ``SyncVectorEnv`` of ``gym.make(
+"CartPole-v1")`` sub-envs in SAME_STEP mode (:func:`vector_env`, what ``BatchedDQN(...,
+num_envs=n)`` makes) is stepped as one compiled computation over all K x n cart-poles, each
+sub-env reset with its own ``reset()`` as ``SyncVectorEnv.step`` resets it; the vector env's
+buffers of its last step (``env.step``'s return values) are not rewritten, its sub-envs are
+left as its steps leave them.
 
 Shapes: K seeds, n sub-envs, D the observation size.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
-from rlcore.deep.loop import begin_vector
+from rlcore.deep.loop import begin_episode, begin_vector
 from rlcore.envs.cartpoles import CartPoles, cartpoles_refusal
 from rlcore.envs.vector import step_vector_env
 
-__all__ = ["LOCKSTEP_MODES", "VectorSeeds", "lockstep_refusal"]
+__all__ = [
+    "LOCKSTEP_MODES",
+    "SingleSeeds",
+    "VectorSeeds",
+    "greedy_actions",
+    "lockstep_refusal",
+    "vector_env",
+]
 
 #: Autoreset modes in which every sub-env makes a transition at every vector step.
 LOCKSTEP_MODES = (AutoresetMode.SAME_STEP, AutoresetMode.DISABLED)
+
+
+def vector_env(env_id: str, num_envs: int) -> gym.vector.VectorEnv[Any, Any, Any]:
+    """The vector env of ``BatchedDQN(env_id, seeds, num_envs=n)``'s seeds.
+
+    Sub-envs ``gymnasium.make(env_id)`` in a SyncVectorEnv that resets an ended sub-env
+    within the step (SAME_STEP), so every sub-env makes a transition at every vector step.
+    """
+    return gym.make_vec(env_id, num_envs, vectorization_mode="sync",
+                        vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP})  # fmt: skip
 
 
 def lockstep_refusal(learners: list[Any]) -> str | None:
@@ -71,6 +93,104 @@ def _compiled_cartpoles(envs: list[Any]) -> CartPoles | None:
     return CartPoles(subenvs)
 
 
+class SingleSeeds:
+    """The envs of K lockstep DQN learners with one env each, stepped as ``run_loop`` steps one.
+
+    K CartPole envs (``gym.make("CartPole-v1")``) are stepped as one compiled computation
+    (:class:`~rlcore.envs.cartpoles.CartPoles`), other envs one by one; each episode begins
+    with :func:`rlcore.deep.loop.begin_episode` and is booked in its learner's ``progress``.
+    """
+
+    def __init__(self, learners: list[Any]) -> None:
+        self.learners = learners
+        self._generators = [learner.explore_rng for learner in learners]
+        self._counts = [int(learner.action_space.n) for learner in learners]
+        envs = [learner.env for learner in learners]
+        self.cartpoles = (
+            CartPoles(envs) if all(cartpoles_refusal(env) is None for env in envs) else None
+        )
+        """The K envs as one compiled CartPole computation, or None (one by one)."""
+        if self.cartpoles is not None:
+            for k, learner in enumerate(learners):
+                if learner.progress.observation is not None:  # an episode in progress
+                    self.cartpoles.started(k)
+
+    def observations(self) -> list[Any]:
+        """Each seed's current observation, beginning an episode where none is in progress."""
+        return [
+            learner.progress.observation
+            if learner.progress.observation is not None
+            else self._begin(k, learner)
+            for k, learner in enumerate(self.learners)
+        ]
+
+    def _begin(self, k: int, learner: Any) -> Any:
+        observation = begin_episode(learner)
+        if self.cartpoles is not None:
+            self.cartpoles.started(k)
+        return observation
+
+    def actions(
+        self, observations: list[Any], q_values: Callable[[np.ndarray], np.ndarray], step: int
+    ) -> list[int]:
+        """Each seed's ``DQN.act`` at ``step``, from its own generator; greedy by ``q_values``."""
+        generators, counts = self._generators, self._counts
+        first = self.learners[0]
+        if step < first.config.learning_starts:
+            return [int(rng.integers(n)) for rng, n in zip(generators, counts, strict=True)]
+        epsilon = first.exploration(step)
+        explore = [rng.random() < epsilon for rng in generators]
+        if all(explore):
+            return [int(rng.integers(n)) for rng, n in zip(generators, counts, strict=True)]
+        greedy = q_values(np.stack(observations)).argmax(axis=1).tolist()  # first max
+        return [
+            int(generators[k].integers(counts[k])) if explore[k] else greedy[k]
+            for k in range(len(generators))
+        ]
+
+    def step(
+        self, actions: list[int], after: int
+    ) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray]:
+        """Every env's step ``after + 1``: next observations, rewards, terminated, truncated."""
+        if self.cartpoles is not None:
+            return self.cartpoles.step(np.asarray(actions, dtype=np.int64))
+        count = len(self.learners)
+        observations: list[Any] = []
+        rewards = np.zeros(count)
+        terminated, truncated = np.zeros(count, bool), np.zeros(count, bool)
+        for k, learner in enumerate(self.learners):
+            observation, reward, terminated[k], truncated[k], _ = learner.env.step(actions[k])
+            observations.append(observation)
+            rewards[k] = float(reward)
+            if not math.isfinite(rewards[k]):
+                raise ValueError(
+                    f"reward {float(rewards[k])!r} of seed {learner.seed} at step {after + 1} "
+                    "is not finite"
+                )
+        return observations, rewards, terminated, truncated
+
+    def book(
+        self, actions: list[int], rewards: np.ndarray, ended: np.ndarray, next_observations: Any
+    ) -> None:
+        """Add a step to each seed's episode; record the episodes that ended."""
+        finished, gains = ended.tolist(), rewards.tolist()
+        for k, learner in enumerate(self.learners):
+            progress = learner.progress
+            progress.actions.append(actions[k])
+            progress.episode_return += gains[k]
+            if finished[k]:
+                progress.returns.append(progress.episode_return)
+                progress.lengths.append(len(progress.actions))
+                progress.observation = None
+            else:
+                progress.observation = next_observations[k]
+
+    def write_back(self) -> None:
+        """Leave each env as its own ``step`` calls would have left it."""
+        if self.cartpoles is not None:
+            self.cartpoles.write_back()
+
+
 class VectorSeeds:
     """The vector envs of K lockstep DQN learners, stepped and booked as each learner would."""
 
@@ -78,6 +198,8 @@ class VectorSeeds:
         self.learners = learners
         self.num_envs = int(learners[0].num_envs)
         self.mode = learners[0].autoreset_mode
+        self._generators = [learner.explore_rng for learner in learners]
+        self._counts = [int(learner.action_space.n) for learner in learners]
         self.cartpoles = _compiled_cartpoles([learner.env for learner in learners])
         """All K x n sub-envs as one compiled CartPole computation, or None (one by one)."""
         self.subenvs: list[Any] = (
@@ -115,9 +237,7 @@ class VectorSeeds:
 
         ``layers`` are the K seeds' stacked (W, b), as :func:`greedy_actions` takes them.
         """
-        first = self.learners[0]
-        generators = [learner.explore_rng for learner in self.learners]
-        counts = [int(learner.action_space.n) for learner in self.learners]
+        first, generators, counts = self.learners[0], self._generators, self._counts
         actions = np.zeros((len(generators), self.num_envs), dtype=np.int64)
         if step < first.config.learning_starts:
             for k, rng in enumerate(generators):
@@ -132,8 +252,10 @@ class VectorSeeds:
             actions[~explore] = greedy[~explore]
         return actions
 
-    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Step every sub-env; (s' (K, n, D), rewards (K, n), terminated (K, n), ended (K, n)).
+    def step(
+        self, actions: np.ndarray, after: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Step every sub-env after ``after`` steps: s' (K, n, D), rewards, terminated, ended.
 
         s' is the true last observation where an episode ended; the sub-envs' new episodes
         begin (:meth:`observations` then gives their first observations).
@@ -147,7 +269,7 @@ class VectorSeeds:
             if bad.size:
                 raise ValueError(
                     f"reward {float(step.rewards[bad[0]])!r} of seed {learner.seed}'s sub-env "
-                    f"{int(bad[0])} after step {learner.num_timesteps} is not finite"
+                    f"{int(bad[0])} after step {after} is not finite"
                 )
             steps.append(step)
         self._now = np.stack([step.observations for step in steps])
