@@ -2,7 +2,8 @@
 
 Every row runs in this process with one torch thread, side by side, on CartPole-v1 with
 rlcore's defaults: one seed alone (``DQN(...).learn(steps)``, the seed-by-seed unit), then
-the 16 seeds as one :class:`rlcore.deep.BatchedDQN` (each bit-identical to its seed alone);
+the 16 seeds as one :class:`rlcore.deep.BatchedDQN` (each bit-identical to its seed alone),
+then the seed alone again (the faster of its two runs is the unit);
 the same for REINFORCE (MLP softmax, 100,000 steps) and
 :class:`rlcore.policy_search.BatchedReinforce`. The table gives each row's wall time, the
 batch's time as a multiple of one seed's (target: at most 4x, that is at least 4x the
@@ -10,7 +11,7 @@ seeds per second), and the final 20-episode greedy evaluations (target: at least
 at 475 or more). Seed 0 of each batch is checked bit for bit against the seed alone;
 ``--check`` checks every seed (16x one seed's time more).
 
-    .venv/bin/python bench/bench_seeds.py              # 16 seeds (about 5 minutes quiet)
+    .venv/bin/python bench/bench_seeds.py              # 16 seeds (about 6 minutes quiet)
     .venv/bin/python bench/bench_seeds.py --quick      # 4 seeds, short budgets, smoke run
     .venv/bin/python bench/bench_seeds.py --only dqn   # or --only reinforce, --only runner
 
@@ -71,15 +72,24 @@ def same_reinforce(first: Reinforce, second: Reinforce) -> bool:
 
 def compare(label: str, alone: Any, batched: Any, seeds: list[int], steps: int,
             check: bool) -> list[list[Any]]:
-    """Rows for one learner: one seed alone against the seeds batched."""
+    """Rows for one learner: one seed alone against the seeds batched.
+
+    The seed alone runs before and after the batch, and the faster of the two is the unit:
+    on a shared machine a slow spell during one short run would flatter the ratio.
+    """
     start = time.perf_counter()
     one = alone(0).learn(steps)
-    one_seconds = time.perf_counter() - start
-    print(f"# {label}, one seed: {one_seconds:.1f} s", flush=True)
+    before = time.perf_counter() - start
+    print(f"# {label}, one seed: {before:.1f} s", flush=True)
     start = time.perf_counter()
     batch = batched(seeds).learn(steps)
     batch_seconds = time.perf_counter() - start
     print(f"# {label}, {len(seeds)} seeds batched: {batch_seconds:.1f} s", flush=True)
+    start = time.perf_counter()
+    alone(0).learn(steps)
+    after = time.perf_counter() - start
+    one_seconds = min(before, after)
+    print(f"# {label}, one seed again: {after:.1f} s (the unit: {one_seconds:.1f} s)", flush=True)
     learners = batch.learners
     equal = same_dqn if label == "DQN" else same_reinforce
     identical = equal(learners[0], one)
