@@ -9,7 +9,7 @@ torch = pytest.importorskip("torch")
 
 from rlcore.deep import DQN, BatchedDQN  # noqa: E402
 from rlcore.deep.batched import vector_env  # noqa: E402
-from rlcore.deep.batched_envs import VectorSeeds  # noqa: E402
+from rlcore.deep.batched_envs import VectorSeeds, greedy_actions  # noqa: E402
 
 # 4 sub-envs: a vector step is 4 env steps; train_freq and target_update_interval count as
 # SB3's (docs/deep.md, "Vectorized environments"); a buffer of 301 rows wraps mid-step.
@@ -158,3 +158,26 @@ def test_a_non_finite_reward_is_refused_naming_the_seed_and_sub_env():
     # the 5th vector step of 2 sub-envs, after 8 steps
     with pytest.raises(ValueError, match=r"reward nan of seed 8's sub-env 0 after step 8 "):
         BatchedDQN(make, [8], **SMALL).learn(20)
+
+
+def test_greedy_actions_are_those_each_seed_takes_alone():
+    # 4 seeds on vector envs of 6: greedy rows 0, 1, 2 and 6 of them (a stacked product per
+    # count), against each DQN's own products (predict for one row, _greedy_actions for more)
+    learners = [DQN(vector_env("CartPole-v1", 6), seed=k, net_arch=(33, 7)) for k in range(4)]
+    layers = [
+        (np.stack([lr._numpy_layers[i][0] for lr in learners]),
+         np.stack([lr._numpy_layers[i][1][None, :] for lr in learners]))
+        for i in range(3)
+    ]  # fmt: skip
+    observations = np.random.default_rng(0).normal(size=(4, 6, 4)).astype(np.float32)
+    greedy = np.zeros((4, 6), bool)
+    greedy[1, 3] = True
+    greedy[2, [0, 5]] = True
+    greedy[3] = True
+    actions = greedy_actions(layers, observations, greedy)
+    assert not actions[~greedy].any()
+    assert actions[1, 3] == learners[1].predict(observations[1, 3])
+    for k in (2, 3):
+        rows = np.flatnonzero(greedy[k])
+        alone = learners[k]._greedy_actions(observations[k, rows])
+        np.testing.assert_array_equal(actions[k, rows], alone)
