@@ -459,16 +459,17 @@ class BatchedDQN:
             actions, self.num_timesteps
         )
         buffer = learners[0].replay_buffer
-        rows = (buffer.position + np.arange(n)) % buffer.capacity  # sub-env order
-        storage["observations"][:, rows] = observations.reshape(
-            storage["observations"][:, rows].shape
+        start = buffer.position  # the rows of this vector step, in sub-env order
+        rows: slice | np.ndarray = (
+            slice(start, start + n)
+            if start + n <= buffer.capacity
+            else (start + np.arange(n)) % buffer.capacity
         )
-        storage["actions"][:, rows] = actions.reshape(storage["actions"][:, rows].shape)
-        storage["rewards"][:, rows] = rewards
-        storage["next_observations"][:, rows] = next_observations.reshape(
-            storage["next_observations"][:, rows].shape
-        )
-        storage["terminated"][:, rows] = terminated
+        step = {"observations": observations, "actions": actions, "rewards": rewards,
+                "next_observations": next_observations, "terminated": terminated}  # fmt: skip
+        for name, values in step.items():
+            column = storage[name]
+            column[:, rows] = values.reshape(len(learners), n, *column.shape[2:])
         self.envs.book(rewards, ended)
         position = (buffer.position + n) % buffer.capacity
         size = min(buffer.size + n, buffer.capacity)

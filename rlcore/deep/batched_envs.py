@@ -342,20 +342,32 @@ def greedy_actions(
     count, n = greedy.shape
     actions = np.zeros((count, n), dtype=np.int64)
     sizes = greedy.sum(axis=1)
-    last = len(layers) - 1
     for size in np.unique(sizes[sizes > 0]).tolist():
         group = np.flatnonzero(sizes == size)
-        whole = group.size == count
-        x = observations[group][greedy[group]].reshape(group.size, size, -1)
-        for index, (weight, bias) in enumerate(layers):
-            w, b = (weight, bias) if whole else (weight[group], bias[group])
-            if size == 1:  # (G, out, in) @ (G, in, 1): W @ x slice by slice
-                x = np.matmul(w, x.reshape(group.size, -1, 1)) + b.transpose(0, 2, 1)
-            else:
-                x = np.matmul(x, w.transpose(0, 2, 1)) + b
-            if index < last:
-                x = np.maximum(x, 0.0)
+        if size == n and n > 1:  # all rows greedy: every seed's product, no copied weights
+            q = _stacked_q(layers, observations.reshape(count, n, -1))[group]
+        elif group.size == count:
+            q = _stacked_q(layers, observations[greedy].reshape(count, size, -1))
+        else:
+            x = observations[group][greedy[group]].reshape(group.size, size, -1)
+            q = _stacked_q([(w[group], b[group]) for w, b in layers], x)
         chosen = actions[group]
-        chosen[greedy[group]] = np.argmax(x.reshape(group.size, size, -1), axis=2).reshape(-1)
+        chosen[greedy[group]] = np.argmax(q, axis=2).reshape(-1)
         actions[group] = chosen
     return actions
+
+
+def _stacked_q(layers: list[tuple[np.ndarray, np.ndarray]], x: np.ndarray) -> np.ndarray:
+    """Q of (G, m, D) rows through G seeds' layers (W (G, out, in), b (G, 1, out)): (G, m, A).
+
+    One row: ``W @ x + b`` slice by slice (a matrix-vector product); more: ``X @ W^T + b``.
+    """
+    rows, last = x.shape[1], len(layers) - 1
+    for index, (weight, bias) in enumerate(layers):
+        if rows == 1:  # (G, out, in) @ (G, in, 1)
+            x = np.matmul(weight, x.reshape(len(x), -1, 1)) + bias.transpose(0, 2, 1)
+        else:
+            x = np.matmul(x, weight.transpose(0, 2, 1)) + bias
+        if index < last:
+            x = np.maximum(x, 0.0)
+    return x.reshape(len(x), rows, -1)

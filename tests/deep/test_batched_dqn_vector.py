@@ -181,3 +181,9 @@ def test_greedy_actions_are_those_each_seed_takes_alone():
         rows = np.flatnonzero(greedy[k])
         alone = learners[k]._greedy_actions(observations[k, rows])
         np.testing.assert_array_equal(actions[k, rows], alone)
+    two = np.zeros((4, 6), bool)  # every seed with two greedy rows: one stacked product
+    two[:, [1, 4]] = True
+    actions = greedy_actions(layers, observations, two)
+    for k, learner in enumerate(learners):
+        np.testing.assert_array_equal(actions[k, [1, 4]],
+                                      learner._greedy_actions(observations[k, [1, 4]]))  # fmt: skip
