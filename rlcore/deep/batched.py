@@ -54,7 +54,7 @@ from tqdm import tqdm
 from rlcore.budget import Budget, CallbackPoints
 from rlcore.deep.adam import KeptAdam
 from rlcore.deep.batched_envs import SingleSeeds, VectorSeeds, lockstep_refusal, vector_env
-from rlcore.deep.config import DQNConfig, batch_refusal
+from rlcore.deep.config import DQNConfig, batch_refusal, step_schedule, vector_schedule
 from rlcore.deep.dqn import DQN
 from rlcore.deep.losses import mean_loss_and_gradient, td_targets
 from rlcore.deep.networks import SharedQNetwork
@@ -443,11 +443,7 @@ class BatchedDQN:
         for learner in learners:
             learner.replay_buffer.position, learner.replay_buffer.size = position, size
         self.num_timesteps += 1
-        config, step = self.config, self.num_timesteps
-        if step % config.target_update_interval == 0:
-            self._update_target()
-        if step > config.learning_starts and step % config.train_freq == 0:
-            self._train(config.train_freq if config.gradient_steps == -1 else config.gradient_steps)
+        self._due(*step_schedule(self.config, self.num_timesteps))
 
     def _vector_step(self) -> None:
         """One vector step of every seed (n environment steps each), as ``DQN.update_batch``."""
@@ -477,14 +473,17 @@ class BatchedDQN:
             learner.replay_buffer.position, learner.replay_buffer.size = position, size
         self.num_timesteps += n
         self.num_vector_steps += 1
-        config, count = self.config, self.num_vector_steps
-        if count % max(config.target_update_interval // n, 1) == 0:
+        sync, steps, self.round_start = vector_schedule(
+            self.config, n, self.num_vector_steps, self.num_timesteps, self.round_start
+        )
+        self._due(sync, steps)
+
+    def _due(self, sync: bool, steps: int | None) -> None:
+        """Sync the target and/or train, as the schedule says is due (as DQN does)."""
+        if sync:
             self._update_target()
-        if count % config.train_freq:
-            return
-        collected, self.round_start = self.num_timesteps - self.round_start, self.num_timesteps
-        if self.num_timesteps > config.learning_starts:
-            self._train(collected if config.gradient_steps == -1 else config.gradient_steps)
+        if steps is not None:
+            self._train(steps)
 
     def learn(
         self,

@@ -44,6 +44,8 @@ __all__ = [
     "FittedQConfig",
     "LossName",
     "batch_refusal",
+    "step_schedule",
+    "vector_schedule",
 ]
 
 #: A network layout (a row of :data:`rlcore.deep.networks.NETWORKS`).
@@ -192,6 +194,41 @@ class FittedQConfig:
         for name in ("batch_size", "epochs"):
             check_integer(getattr(self, name), name, minimum=1)
         check_integer(self.min_steps, "min_steps", minimum=0)
+
+
+def step_schedule(config: DQNConfig, step: int) -> tuple[bool, int | None]:
+    """What is due after environment step ``step`` of a DQN on one env.
+
+    (whether the target network syncs, the gradient steps of the training round or None):
+    the target every ``target_update_interval`` steps; a round every ``train_freq`` steps
+    once past ``learning_starts``, of ``gradient_steps`` (-1: ``train_freq``).
+    ``DQN.update`` and ``BatchedDQN`` both step by it.
+    """
+    sync = step % config.target_update_interval == 0
+    if step > config.learning_starts and step % config.train_freq == 0:
+        return sync, config.train_freq if config.gradient_steps == -1 else config.gradient_steps
+    return sync, None
+
+
+def vector_schedule(
+    config: DQNConfig, num_envs: int, vector_steps: int, timesteps: int, round_start: int
+) -> tuple[bool, int | None, int]:
+    """What is due after vector step ``vector_steps`` of n sub-envs, in SB3's meanings.
+
+    ``timesteps`` counts the env steps so far and ``round_start`` the count when the current
+    training round began. Returns (whether the target syncs: every ``max(
+    target_update_interval // n, 1)`` vector steps; the gradient steps of the training round
+    or None: a round every ``train_freq`` vector steps once ``timesteps > learning_starts``,
+    of ``gradient_steps``, -1 meaning the env steps since the last round; where the round
+    now starts). ``DQN.update_batch`` and ``BatchedDQN`` both step by it.
+    """
+    sync = vector_steps % max(config.target_update_interval // num_envs, 1) == 0
+    if vector_steps % config.train_freq:
+        return sync, None, round_start
+    if timesteps <= config.learning_starts:
+        return sync, None, timesteps
+    collected = timesteps - round_start
+    return sync, collected if config.gradient_steps == -1 else config.gradient_steps, timesteps
 
 
 def batch_refusal(

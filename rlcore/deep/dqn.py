@@ -37,7 +37,7 @@ import torch
 from rlcore.budget import Budget, RecordsEpisodes
 from rlcore.configuration import build_config
 from rlcore.deep.adam import flush_subnormal_moments
-from rlcore.deep.config import DQNConfig
+from rlcore.deep.config import DQNConfig, step_schedule, vector_schedule
 from rlcore.deep.loop import (
     EpisodeProgress,
     VectorProgress,
@@ -325,13 +325,10 @@ class DQN(RecordsEpisodes):
             raise ValueError(f"reward {reward!r} at step {self.num_timesteps + 1} is not finite")
         self.replay_buffer.add(observation, action, reward, next_observation, terminated)
         self.num_timesteps += 1
-        config, step = self.config, self.num_timesteps
-        if step % config.target_update_interval == 0:
+        sync, steps = step_schedule(self.config, self.num_timesteps)
+        if sync:
             self._update_target()
-        if step > config.learning_starts and step % config.train_freq == 0:
-            steps = config.train_freq if config.gradient_steps == -1 else config.gradient_steps
-            return self._train(steps)
-        return {}
+        return {} if steps is None else self._train(steps)
 
     def _checked_action(self, action: Any) -> Any:
         space = self.action_space
@@ -375,15 +372,12 @@ class DQN(RecordsEpisodes):
             return {}  # every sub-env was resetting: no step
         self.num_timesteps += int(rows.size)
         self.num_vector_steps += 1
-        config, count = self.config, self.num_vector_steps
-        if count % max(config.target_update_interval // self.num_envs, 1) == 0:
+        sync, steps, self.round_start = vector_schedule(
+            self.config, self.num_envs, self.num_vector_steps, self.num_timesteps, self.round_start
+        )
+        if sync:
             self._update_target()
-        if count % config.train_freq:
-            return {}
-        collected, self.round_start = self.num_timesteps - self.round_start, self.num_timesteps
-        if self.num_timesteps <= config.learning_starts:
-            return {}
-        return self._train(collected if config.gradient_steps == -1 else config.gradient_steps)
+        return {} if steps is None else self._train(steps)
 
     def _update_target(self) -> None:
         """theta_target <- tau theta + (1 - tau) theta_target (a copy when tau = 1)."""

@@ -289,3 +289,19 @@ def test_dqn_defaults_with_four_cartpoles_solve_it():
 
     agent = DQN(cartpole(4), seed=0, train_freq=16).learn(50_000)
     assert evaluate(agent, gym.make("CartPole-v1"), episodes=20, seed=123).mean_return >= 475
+
+
+def test_the_schedules_say_what_is_due_by_hand():
+    from rlcore.deep.config import DQNConfig, step_schedule, vector_schedule
+
+    config = DQNConfig(target_update_interval=100, train_freq=4, gradient_steps=-1,
+                       learning_starts=40)  # fmt: skip
+    assert step_schedule(config, 100) == (True, 4)  # a round of train_freq steps
+    assert step_schedule(config, 40) == (False, None)  # not past learning_starts
+    assert step_schedule(config, 41) == (False, None)
+    # 8 sub-envs: the target every 100 // 8 = 12 vector steps, a round every 4
+    assert vector_schedule(config, 8, 12, 96, 64) == (True, 32, 96)  # the 32 steps since 64
+    assert vector_schedule(config, 8, 5, 40, 32) == (False, None, 32)
+    assert vector_schedule(config, 8, 4, 32, 0) == (False, None, 32)  # a round, too early
+    fixed = DQNConfig(train_freq=4, gradient_steps=2)
+    assert vector_schedule(fixed, 8, 8, 1064, 1032) == (True, 2, 1064)  # 64 // 8 = 8
