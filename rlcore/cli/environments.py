@@ -15,6 +15,7 @@ from rlcore.envs import (
     action_arrows,
     grid_shape,
     make_registered,
+    make_registered_vector,
     mdp_from_gymnasium,
 )
 from rlcore.mdp import TabularMDP
@@ -51,9 +52,17 @@ def parse_env_kwargs(pairs: tuple[str, ...]) -> dict[str, Any]:
     return kwargs
 
 
-def make_env(env_id: str, kwargs: dict[str, Any] | None = None) -> gym.Env[Any, Any]:
-    """The registered env ``env_id`` with checked ``kwargs``; one-line errors naming the value."""
+def make_env(
+    env_id: str, kwargs: dict[str, Any] | None = None, num_envs: int | None = None
+) -> Any:
+    """The registered env ``env_id`` with checked ``kwargs``; one-line errors naming the value.
+
+    ``num_envs``: a vector env of that many such sub-envs
+    (:func:`rlcore.envs.make_registered_vector`).
+    """
     try:
+        if num_envs is not None:
+            return make_registered_vector(env_id, num_envs, kwargs)
         return make_registered(env_id, kwargs)
     except ValueError as error:
         raise click.ClickException(str(error)) from None

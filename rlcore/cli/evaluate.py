@@ -25,6 +25,7 @@ from rlcore.saving import load_file
 
 __all__ = [
     "EVAL_SEED",
+    "MAX_SUB_ENVS",
     "SAVED_LEARNERS",
     "evaluate",
     "greedy_policy_of",
@@ -36,12 +37,19 @@ __all__ = [
 SAVED_LEARNERS: dict[str, str] = {
     row.class_name: row.learner for row in LEARNERS.values() if row.kind == "mdp"
 }
+#: The most sub-envs ``load_learner`` builds for a file saved with a vector env: a file's
+#: count is data, and this many CartPoles take a second (load larger ones with your own env).
+MAX_SUB_ENVS = 4096
 #: The default evaluation seed of ``train``, ``evaluate`` and ``play``: the first reset's.
 EVAL_SEED = 0
 
 
-def load_learner(path: str, env: Any) -> Any:
-    """Load the learner saved at ``path`` with the class its file names (one format for all)."""
+def load_learner(path: str, env_id: str, kwargs: dict[str, Any]) -> Any:
+    """Load the learner saved at ``path`` with the class its file names (one format for all).
+
+    It is loaded onto ``env_id`` made with ``kwargs``: one env, or a vector env of as many
+    sub-envs as it was trained on (``rlcore train --num-envs``).
+    """
     saved = load_file(path)  # FileFormatError (a ValueError) names the file and the problem
     if saved.learner not in SAVED_LEARNERS:
         known = ", ".join(SAVED_LEARNERS)
@@ -49,6 +57,15 @@ def load_learner(path: str, env: Any) -> Any:
             f"{path!r} holds a {saved.learner}, which rlcore cannot load as a learner of an MDP "
             f"(it loads: {known})"
         )
+    vector = saved.state.get("vector")
+    num_envs = vector.get("num_envs") if isinstance(vector, dict) else None
+    if vector is not None and (isinstance(num_envs, bool) or not isinstance(num_envs, int)
+                               or not 1 <= num_envs <= MAX_SUB_ENVS):  # fmt: skip
+        raise saved.error(
+            f"its vector env's num_envs must be an integer in [1, {MAX_SUB_ENVS}] (the sub-envs "
+            f"this command builds to load it); got {num_envs!r}"
+        )
+    env = make_env(env_id, kwargs, num_envs)
     module, _, class_name = SAVED_LEARNERS[saved.learner].partition(":")
     return getattr(importlib.import_module(module), class_name).load(path, env=env)
 
@@ -120,6 +137,6 @@ def evaluate(
     the episodes, and, where the env's model is known, the policy and its exact gap.
     """
     kwargs = parse_env_kwargs(env_kwargs)
-    learner = load_learner(model, make_env(env_id, kwargs))
+    learner = load_learner(model, env_id, kwargs)
     click.echo(f"{type(learner).__name__} from {model}")
     print_evaluation(learner, env_id, kwargs, episodes, seed)

@@ -209,7 +209,7 @@ def play(
             "--env-kwarg render_mode: play chooses it (ansi in the terminal, rgb_array with --out)"
         )
     env = make_env(env_id, kwargs)
-    learner = load_learner(model, env)
+    learner = load_learner(model, env_id, kwargs)
     mode = _render_mode(env, env_id, out)
     if mode == "rgb_array":
         os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # pygame renders off-screen

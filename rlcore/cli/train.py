@@ -7,8 +7,11 @@ and one option per field of the learner's configuration dataclass, with the fiel
 default and docstring (as CleanRL's configurations become its command lines): nothing about
 a learner's settings is typed here. A configuration with a ``horizon`` (the steps its
 schedules decay over, e.g. DQN's) gets the run's ``--steps`` unless ``--horizon`` is given.
-Deep learners run torch on ``--threads`` threads (default: one, unless ``OMP_NUM_THREADS``
-or ``RLCORE_TORCH_THREADS`` says otherwise; see :mod:`rlcore.experiments.threads`).
+DQN and REINFORCE train on a vector env with ``--num-envs N``
+(:func:`rlcore.envs.make_registered_vector`; SB3's meaning of steps: ``--steps`` counts the
+env steps of all sub-envs). Deep learners run torch on ``--threads`` threads (default:
+one, unless ``OMP_NUM_THREADS`` or ``RLCORE_TORCH_THREADS`` says otherwise; see
+:mod:`rlcore.experiments.threads`).
 
 At the end the command prints the (undiscounted) return earned while learning, a Monte Carlo
 evaluation of the greedy policy and, where the env's model is known, the greedy policy
@@ -62,6 +65,13 @@ THREADS_OPTION = click.Option(
 )
 
 
+NUM_ENVS_OPTION = click.Option(
+    ["--num-envs"], type=click.IntRange(min=1), default=None,
+    help="Train on a vector env of this many sub-envs (SyncVectorEnv, autoreset SAME_STEP; "
+    "--steps counts the env steps of all of them); the evaluation takes one env.",
+)
+
+
 def _report(learner: Any, env_id: str, env_kwargs: dict[str, Any], options: dict[str, Any]) -> None:
     returns = list(learner.episode_returns)
     click.echo(f"steps: {learner.num_timesteps}   episodes: {len(returns)}")
@@ -81,7 +91,7 @@ def _command(name: str, spec: LearnerSpec) -> click.Command:
         save = check_output_file(options["save"], "--save")  # before training, not after
         config = config_from_options(config_type, options, horizon=options["steps"])
         env_kwargs = parse_env_kwargs(options["env_kwargs"])
-        env = make_env(options["env_id"], env_kwargs)
+        env = make_env(options["env_id"], env_kwargs, options.get("num_envs"))
         if spec.extra == "deep":
             use_torch_threads(options.get("threads"))
         learner = spec.factory(env, config, options["seed"])
@@ -92,7 +102,9 @@ def _command(name: str, spec: LearnerSpec) -> click.Command:
         if save is not None:
             click.echo(f"saved to {save}")
 
-    extra = (THREADS_OPTION,) if spec.extra == "deep" else ()
+    extra = ((THREADS_OPTION,) if spec.extra == "deep" else ()) + (
+        (NUM_ENVS_OPTION,) if spec.vector else ()
+    )
     return click.Command(
         name,
         callback=run,

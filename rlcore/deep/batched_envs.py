@@ -35,6 +35,7 @@ from gymnasium.vector import AutoresetMode
 
 from rlcore.deep.loop import begin_episode, begin_vector
 from rlcore.envs.cartpoles import CartPoles, cartpoles_refusal
+from rlcore.envs.registration import make_registered_vector
 from rlcore.envs.vector import step_vector_env
 
 __all__ = [
@@ -54,10 +55,11 @@ def vector_env(env_id: str, num_envs: int) -> gym.vector.VectorEnv[Any, Any, Any
     """The vector env of ``BatchedDQN(env_id, seeds, num_envs=n)``'s seeds.
 
     Sub-envs ``gymnasium.make(env_id)`` in a SyncVectorEnv that resets an ended sub-env
-    within the step (SAME_STEP), so every sub-env makes a transition at every vector step.
+    within the step (SAME_STEP), so every sub-env makes a transition at every vector step:
+    :func:`rlcore.envs.make_registered_vector`, which also makes ``num_envs`` of experiment
+    files and ``rlcore train --num-envs``.
     """
-    return gym.make_vec(env_id, num_envs, vectorization_mode="sync",
-                        vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP})  # fmt: skip
+    return make_registered_vector(env_id, num_envs)
 
 
 def lockstep_refusal(learners: list[Any]) -> str | None:

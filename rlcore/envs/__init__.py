@@ -19,6 +19,7 @@ from rlcore.envs.registration import (
     check_env_kwargs,
     env_for_file,
     make_registered,
+    make_registered_vector,
     register_envs,
     registered_spec,
 )
@@ -52,6 +53,7 @@ __all__ = [
     "grid_world_mdp",
     "hallway_mdp",
     "make_registered",
+    "make_registered_vector",
     "mdp_from_gymnasium",
     "open_grid_layout",
     "random_mdp",

@@ -34,6 +34,7 @@ __all__ = [
     "check_env_kwargs",
     "env_for_file",
     "make_registered",
+    "make_registered_vector",
     "register_envs",
     "registered_spec",
 ]
@@ -183,6 +184,31 @@ def make_registered(env_id: str, kwargs: Mapping[str, Any] | None = None) -> gym
             f"{env_id} could not be made with {given}: {type(error).__name__}"
             f"{': ' + detail if detail else ''}"
         ) from None
+
+
+def make_registered_vector(
+    env_id: str, num_envs: int, kwargs: Mapping[str, Any] | None = None
+) -> gym.vector.VectorEnv[Any, Any, Any]:
+    """``num_envs`` sub-envs :func:`make_registered` would make, as one SyncVectorEnv.
+
+    The vector env of ``num_envs`` in an experiment file, ``rlcore train --num-envs`` and
+    ``BatchedDQN(id, seeds, num_envs=n)``: each sub-env is ``gymnasium.make(env_id,
+    **kwargs)``, and an ended sub-env is reset within the step that ended it (autoreset mode
+    SAME_STEP), so every sub-env makes a transition at every vector step (what lets seeds on
+    such envs step as one batch; :mod:`rlcore.deep.batched_envs`).
+
+    >>> env = make_registered_vector("CartPole-v1", 3)
+    >>> env.num_envs, env.metadata["autoreset_mode"].value
+    (3, 'SameStep')
+    """
+    if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+        raise ValueError(f"num_envs must be an integer >= 1; got {num_envs!r}")
+    make_registered(env_id, kwargs).close()  # the id and kwargs checked, one env built
+    checked = check_env_kwargs(env_id, kwargs or {})
+    return gym.make_vec(
+        registered_spec(env_id), num_envs, vectorization_mode="sync",
+        vector_kwargs={"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}, **checked,
+    )  # fmt: skip
 
 
 def env_for_file(saved: SavedFile, env: gym.Env[Any, Any] | None) -> gym.Env[Any, Any]:

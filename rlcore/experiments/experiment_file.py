@@ -20,6 +20,9 @@ The format (read with :mod:`tomllib`; no code, no eval)::
 
 ``env`` may be one table or an array of tables; a bandit problem is
 ``{ bandit = "bernoulli", means = [0.1, 0.5, 0.9] }`` (or ``"gaussian"`` with ``std``).
+``{ id = "CartPole-v1", num_envs = 4 }`` trains the learners that learn from vector envs
+(DQN, REINFORCE) on 4 sub-envs (:func:`rlcore.envs.make_registered_vector`; ``steps``
+count the env steps of all of them) and evaluates them on one env.
 Every error names the file, the key and the bad value. Parsing checks the file's shape, the
 hyperparameters' types and ranges (each config dataclass's own checks) and that labels are
 distinct; :func:`rlcore.experiments.preflight.check_experiment` then builds every env and
@@ -146,11 +149,16 @@ def _env(check: _Checker, value: Any, key: str) -> EnvSpec:
     if ("id" in table) == ("bandit" in table):
         raise check.fail(key, "needs exactly one of 'id' (Gymnasium) or 'bandit'", table)
     if "id" in table:
-        check.only(table, key, ("id", "kwargs", "label"))
+        check.only(table, key, ("id", "kwargs", "num_envs", "label"))
         env_id = check.text(table["id"], f"{key}.id")
         make_kwargs = check.table(table.get("kwargs", {}), f"{key}.kwargs")
-        label = check.label(table.get("label", _slug(env_id)), f"{key}.label")
-        return EnvSpec(label, id=env_id, kwargs=dict(make_kwargs))
+        num_envs = table.get("num_envs")
+        default = _slug(env_id)
+        if num_envs is not None:
+            num_envs = check.integer(num_envs, f"{key}.num_envs", 1)
+            default += f"[num_envs={num_envs}]"
+        label = check.label(table.get("label", default), f"{key}.label")
+        return EnvSpec(label, id=env_id, kwargs=dict(make_kwargs), num_envs=num_envs)
     check.only(table, key, ("bandit", "means", "std", "label"))
     family = table["bandit"]
     if family not in BANDIT_KINDS:

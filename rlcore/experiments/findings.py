@@ -241,6 +241,8 @@ def env_info(env: dict[str, Any]) -> EnvInfo:
         return EnvInfo(f"{spec.bandit.capitalize()} arms with means {means}{spread}")
     kwargs = ", ".join(f"{k} = {json.dumps(v)}" for k, v in spec.kwargs.items())
     title = f"{spec.id} ({kwargs})" if kwargs else str(spec.id)
+    if spec.num_envs is not None:
+        title += f", trained on a vector env of {spec.num_envs}"
     try:
         made = make_environment(spec)
     except (ValueError, TypeError, ImportError):

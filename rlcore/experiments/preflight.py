@@ -40,8 +40,10 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
-from rlcore.envs import check_env_kwargs, make_registered, registered_spec
-from rlcore.experiments.registry import LearnerSpec, learner_spec
+import gymnasium as gym
+
+from rlcore.envs import check_env_kwargs, make_registered, make_registered_vector, registered_spec
+from rlcore.experiments.registry import LEARNERS, LearnerSpec, learner_spec
 from rlcore.experiments.runs import known_model, make_environment
 from rlcore.experiments.spec import (
     BACKENDS,
@@ -238,7 +240,13 @@ class _Grid:
         for name, value in env.kwargs.items():  # one at a time, to name the key
             self.attempt(f"{key}.kwargs.{name}", env_id, check_env_kwargs, env_id, {name: value})
         where = f"{key}.kwargs" if env.kwargs else key
-        return self.attempt(where, env_id, make_registered, env_id, env.kwargs)
+        made = self.attempt(where, env_id, make_registered, env_id, env.kwargs)
+        if env.num_envs is None:
+            return made
+        made.close()
+        return self.attempt(
+            f"{key}.num_envs", env_id, make_registered_vector, env_id, env.num_envs, env.kwargs
+        )
 
     def attempt(self, key: str, subject: str, function: Callable[..., Any], *args: Any) -> Any:
         """``function(*args)``; any error becomes one line naming ``key`` and ``subject``."""
@@ -251,6 +259,13 @@ class _Grid:
     def build(self, spec: LearnerSpec, entry: LearnerEntry, env: Any, label: str) -> None:
         """Build ``entry``'s learner on ``env`` once (solvers: check the env has a model)."""
         where = f"learner {entry.label!r}{_settings(entry)} on env {label!r}"
+        if isinstance(env, gym.vector.VectorEnv) and not spec.vector:
+            takers = ", ".join(name for name, row in LEARNERS.items() if row.vector)
+            raise self.fail(
+                where,
+                f"{entry.name} learns from one env, not a vector env of num_envs="
+                f"{env.num_envs} (learners that take num_envs: {takers})",
+            )
         if spec.extra is not None and not _installed(spec.extra):
             module = _EXTRA_MODULES[spec.extra]
             raise self.fail(

@@ -75,6 +75,9 @@ class LearnerSpec:
     to its run alone (:class:`rlcore.tabular.batched.BatchedRun` for the tabular learners,
     :class:`rlcore.deep.BatchedDQN` for DQN, :class:`rlcore.policy_search.BatchedReinforce`
     for REINFORCE)."""
+    vector: bool = False
+    """Whether it learns from a Gymnasium vector env (an env's ``num_envs`` in an experiment
+    file, ``rlcore train --num-envs``): DQN and REINFORCE."""
 
     @property
     def config_type(self) -> type[Any]:
@@ -101,9 +104,15 @@ class LearnerSpec:
 
 
 def _mdp(
-    learner: str, config: str, summary: str, extra: str | None = None, *, batched: bool = False
+    learner: str,
+    config: str,
+    summary: str,
+    extra: str | None = None,
+    *,
+    batched: bool = False,
+    vector: bool = False,
 ) -> LearnerSpec:
-    return LearnerSpec("mdp", learner, config, summary, extra, batched)
+    return LearnerSpec("mdp", learner, config, summary, extra, batched, vector)
 
 
 def _bandit(agent: str, summary: str) -> LearnerSpec:
@@ -151,6 +160,7 @@ LEARNERS: dict[str, LearnerSpec] = {
         "Deep Q-learning (DQN): replay window and target network (needs torch).",
         "deep",
         batched=True,
+        vector=True,
     ),
     "fitted-q": _mdp(
         "rlcore.deep:FittedQ",
@@ -168,6 +178,7 @@ LEARNERS: dict[str, LearnerSpec] = {
         "rlcore.policy_search.config:ReinforceConfig",
         "REINFORCE: likelihood-ratio policy gradient with reward-to-go and a baseline.",
         batched=True,
+        vector=True,
     ),
     "epsilon-greedy": _bandit("EpsilonGreedy", "bandit: epsilon-greedy"),
     "explore-then-commit": _bandit("ExploreThenCommit", "bandit: explore then commit"),

@@ -23,7 +23,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from rlcore.envs import action_arrows, grid_shape, make_registered
+from rlcore.envs import action_arrows, grid_shape, make_registered, make_registered_vector
 from rlcore.evaluation.diagnostics import GAP, POLICY_VALUE, VALUE_ERROR, ExactDiagnostics, model_of
 from rlcore.evaluation.monte_carlo import evaluate
 from rlcore.experiments.registry import learner_spec
@@ -52,17 +52,21 @@ EPISODE_TIME = "rollout/episode_time"
 REGRET = "bandit/regret"
 
 
-def make_environment(spec: EnvSpec, *, seed: int = 0) -> Any:
+def make_environment(spec: EnvSpec, *, seed: int = 0, vector: bool = False) -> Any:
     """The environment of ``spec``: its registered id made with its kwargs, or the bandit.
 
     Ids are made through :func:`rlcore.envs.make_registered` (Gymnasium's registry only,
-    kwargs checked), as the experiment's preflight made them.
+    kwargs checked), as the experiment's preflight made them. ``vector``: a learner's
+    training env, the vector env of ``spec.num_envs`` sub-envs where the spec has one
+    (:func:`rlcore.envs.make_registered_vector`); evaluations and models take one env.
     """
     if spec.bandit is not None:
         from rlcore.envs import bandits
 
         family = bandits.BernoulliBandit if spec.bandit == "bernoulli" else bandits.GaussianBandit
         return family(**spec.kwargs, seed=seed)
+    if vector and spec.num_envs is not None:
+        return make_registered_vector(str(spec.id), spec.num_envs, spec.kwargs)
     return make_registered(str(spec.id), spec.kwargs)
 
 
@@ -170,6 +174,8 @@ class _Measurements:
         eval_seed: int,
         like: _Measurements | None = None,
     ) -> None:
+        if isinstance(env, gym.vector.VectorEnv):  # the model and the grid: one sub-env's
+            env = make_environment(spec.env)
         self.spec, self.writer, self.eval_seed, self.env = spec, writer, eval_seed, env
         self.eval_env: Any
         self.model: TabularMDP | None
@@ -301,7 +307,7 @@ def _learn(spec: RunSpec, writer: MetricWriter, progress: bool = False) -> dict[
     """One learner's run: its whole budget in one ``learn`` call, measured by the callback."""
     assert spec.budget is not None
     learner_seed, eval_seed = spawn_seeds(spec.seed, 2)
-    env = make_environment(spec.env)
+    env = make_environment(spec.env, vector=True)
     learner = learner_spec(spec.learner).factory(env, spec.config, learner_seed)
     measurements = _Measurements(spec, env, writer, eval_seed)
     unit, amount = spec.budget.unit, spec.budget.amount
@@ -322,7 +328,9 @@ def batchable(spec: RunSpec) -> bool:
     Its learner's registry row says so and its budget is in steps. A tabular learner also
     needs epsilon-greedy or greedy exploration and ``fast=True``; DQN a configuration
     :class:`~rlcore.deep.BatchedDQN` takes (:func:`rlcore.deep.config.batch_refusal`);
-    REINFORCE the MLP softmax policy (:class:`~rlcore.policy_search.BatchedReinforce`).
+    REINFORCE the MLP softmax policy and one env per seed
+    (:class:`~rlcore.policy_search.BatchedReinforce`); DQN seeds on vector envs
+    (``num_envs``) step as one batch of vector envs.
     Whether the env can be batched is known only once made: :func:`execute_batch` runs the
     seeds one by one when it cannot.
     """
@@ -333,8 +341,8 @@ def batchable(spec: RunSpec) -> bool:
         from rlcore.deep.config import batch_refusal
 
         return batch_refusal(config) is None
-    if row.class_name == "Reinforce":
-        return getattr(config, "policy", None) in ("auto", "mlp_softmax")
+    if row.class_name == "Reinforce":  # BatchedReinforce steps one env per seed
+        return spec.env.num_envs is None and config.policy in ("auto", "mlp_softmax")
     return (
         getattr(config, "exploration", None) in ("epsilon_greedy", "greedy")
         and getattr(config, "fast", False) is True
@@ -392,7 +400,8 @@ def _batch_learning(first: RunSpec) -> Any:
     if learner_spec(first.learner).class_name == "Reinforce":
         box = isinstance(env.observation_space, gym.spaces.Box)
         discrete = isinstance(env.action_space, gym.spaces.Discrete)
-        return _learn_reinforce_batch if box and discrete else None  # the MLP softmax's spaces
+        one_env = first.env.num_envs is None
+        return _learn_reinforce_batch if box and discrete and one_env else None
     from rlcore.tabular.simulator import kernel_env
 
     if isinstance(kernel_env(env), str):
@@ -464,7 +473,8 @@ def _seed_learners(
     measurements: list[_Measurements] = []
     for spec, writer in zip(specs, writers, strict=True):
         learner_seed, eval_seed = spawn_seeds(spec.seed, 2)
-        learners.append(row.factory(make_environment(spec.env), spec.config, learner_seed))
+        env = make_environment(spec.env, vector=True)
+        learners.append(row.factory(env, spec.config, learner_seed))
         like = measurements[0] if measurements else None
         measurements.append(_Measurements(spec, learners[-1].env, writer, eval_seed, like))
     return learners, measurements

@@ -58,6 +58,20 @@ class EnvSpec:
     """Bandit family (``"bernoulli"`` or ``"gaussian"``), or None for an MDP env."""
     kwargs: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments of ``gymnasium.make`` or of the bandit's constructor."""
+    num_envs: int | None = None
+    """Learners train on a vector env of this many sub-envs
+    (:func:`rlcore.envs.make_registered_vector`; DQN and REINFORCE), evaluations on one env;
+    None: one env for both."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as JSON data; ``num_envs`` only where set.
+
+        One-env runs keep the identities they were stored with.
+        """
+        data = asdict(self)
+        if data["num_envs"] is None:
+            del data["num_envs"]
+        return data
 
     @property
     def kind(self) -> str:
@@ -150,7 +164,7 @@ class RunSpec:
         data = {
             "key": self.key,
             "grid": self.grid,
-            "env": asdict(self.env),
+            "env": self.env.to_dict(),
             "learner": self.learner,
             "label": self.label,
             "config": config_to_dict(self.config),
@@ -224,7 +238,7 @@ def run_identity(run: RunSpec, root_seed: int) -> dict[str, Any]:
     bandit family, and kwargs), the budget, the measurements, the root seed, the seed index
     and seed, and the rlcore version. Keys and labels only name a run; they are left out.
     """
-    env = asdict(run.env)
+    env = run.env.to_dict()
     del env["label"]
     return {
         "learner": run.learner,

@@ -55,7 +55,7 @@ def test_play_shows_the_episodes_evaluate_scores(lake_model):
     assert "@" in result.output and "HFFG" in result.output  # the map, the agent's cell marked
     played = [float(line.split("return ")[1].split(",")[0])
               for line in result.output.splitlines() if line.startswith("episode ")]
-    learner = load_learner(lake_model, make_registered("FrozenLake-v1"))
+    learner = load_learner(lake_model, "FrozenLake-v1", {})
     scored = evaluate(learner, make_registered("FrozenLake-v1"), episodes=3, seed=4)
     assert played == scored.returns.tolist()  # one seed rule for play and evaluate
 

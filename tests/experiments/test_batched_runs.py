@@ -14,7 +14,7 @@ from rlcore.experiments import runs as runs_module
 from rlcore.experiments.experiment_file import parse_experiment
 from rlcore.experiments.runner import _jobs
 from rlcore.experiments.runs import EPISODE_TIME, batchable
-from rlcore.experiments.spec import RunSpec, expand_runs
+from rlcore.experiments.spec import ExperimentError, RunSpec, expand_runs
 
 TOML = """
 [experiment]
@@ -241,3 +241,44 @@ def test_each_batched_reinforce_run_equals_the_run_alone(tmp_path: Path) -> None
     assert record(tmp_path / "batched") == record(tmp_path / "alone")
     linear = text.replace('name = "reinforce"\n', 'name = "reinforce"\npolicy = "linear_softmax"\n')
     assert not any(batchable(spec) for spec in expand_runs(experiment(linear)))
+
+
+def test_dqn_seeds_on_vector_envs_batch_and_equal_the_runs_alone(tmp_path: Path) -> None:
+    pytest.importorskip("torch")
+    text = DQN_TOML.replace('label = "pole"', 'num_envs = 3, label = "pole"')
+    specs = expand_runs(experiment(text))
+    assert all(spec.env.num_envs == 3 and batchable(spec) for spec in specs)
+    batched = run_experiment(experiment(text), tmp_path / "batched", backend="serial",
+                             progress=False)  # fmt: skip
+    alone = run_experiment(experiment(text), tmp_path / "alone", backend="serial",
+                           progress=False, batch=False)  # fmt: skip
+    assert batched.complete and alone.complete
+    first = record(tmp_path / "batched")
+    assert first == record(tmp_path / "alone")
+    rows = first["pole/pole/dqn/0"][2]
+    # vector steps of 3 env steps: the points at 150 and 300 fall on one; the budget of 400
+    # ends at the first vector step past it (SB3's rule), 402, measured there
+    assert [step for step, _, _ in rows["eval/greedy_return"]] == [0, 150, 300, 402]
+    one_env = record_of(tmp_path, DQN_TOML)
+    assert rows["rollout/episode_return"] != one_env["pole/pole/dqn/0"][2]["rollout/episode_return"]
+
+
+def record_of(tmp_path: Path, text: str) -> dict[str, Any]:
+    run_experiment(experiment(text), tmp_path / "other", backend="serial", progress=False)
+    return record(tmp_path / "other")
+
+
+def test_reinforce_on_a_vector_env_runs_alone_and_q_learning_refuses_one(tmp_path: Path) -> None:
+    pytest.importorskip("torch")
+    text = (DQN_TOML.replace('label = "pole"', 'num_envs = 2, label = "pole"')
+            .split("[[grid.learner]]")[0] + '[[grid.learner]]\nname = "reinforce"\n')  # fmt: skip
+    assert not any(batchable(spec) for spec in expand_runs(experiment(text)))
+    result = run_experiment(experiment(text), tmp_path / "reinforce", backend="serial",
+                            progress=False)  # fmt: skip
+    assert result.complete and result.total == 3
+    lake = text.replace('"CartPole-v1"', '"FrozenLake-v1"').replace('"reinforce"', '"q-learning"')
+    with pytest.raises(ExperimentError, match=(
+        r"learner 'q-learning' on env 'pole': q-learning learns from one env, not a vector env "
+        r"of num_envs=2 \(learners that take num_envs: dqn, reinforce\)"
+    )):
+        run_experiment(experiment(lake), tmp_path / "lake", backend="serial", progress=False)

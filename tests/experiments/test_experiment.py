@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import pytest
 
@@ -20,7 +21,13 @@ from rlcore.experiments.experiment_file import (
     parse_experiment,
 )
 from rlcore.experiments.registry import LEARNERS, SolverConfig
-from rlcore.experiments.spec import ExperimentError, RunSpec, expand_runs
+from rlcore.experiments.spec import (
+    ExperimentError,
+    RunSpec,
+    expand_runs,
+    identity_changes,
+    run_identity,
+)
 from rlcore.model_based.config import DynaQConfig, ModelBasedConfig, PrioritizedSweepingConfig
 from rlcore.policy_search.config import FiniteDifferenceConfig, ReinforceConfig
 from rlcore.schedules import VisitCount
@@ -79,6 +86,26 @@ def test_file_round_trip(tmp_path):
     for run in runs:  # every run survives its JSON (what the store and the workers see)
         assert RunSpec.from_json(run.to_json()) == run
     assert parse_experiment(GRID, source=str(path)) == experiment
+
+
+def test_num_envs_labels_the_env_survives_json_and_changes_only_its_runs_identity():
+    text = GRID.replace('{ id = "rlcore/Hallway-v0", label = "hallway" }',
+                        '{ id = "rlcore/Hallway-v0", label = "hallway" },\n'
+                        '       { id = "rlcore/Hallway-v0", num_envs = 4 }')  # fmt: skip
+    hall = parse_experiment(text).grids[0]
+    assert [(env.label, env.num_envs) for env in hall.envs] == [
+        ("hallway", None), ("rlcore-Hallway-v0[num_envs=4]", 4), ("FrozenLake-v1", None)
+    ]
+    runs = expand_runs(parse_experiment(text))
+    for run in runs:
+        assert RunSpec.from_json(run.to_json()) == run
+    one, four = (next(r for r in runs if r.env.label == label and r.learner == "model-based")
+                 for label in ("hallway", "rlcore-Hallway-v0[num_envs=4]"))  # fmt: skip
+    assert "num_envs" not in json.loads(one.to_json())["env"]  # stored identities unchanged
+    assert "num_envs" not in run_identity(one, 3)["env"]
+    assert identity_changes(run_identity(one, 3), run_identity(four, 3)) == [
+        "env num_envs none -> 4"
+    ]
 
 
 def test_seeds_are_spawned_from_the_root_seed_independently_of_order():
@@ -162,6 +189,13 @@ ERRORS = [
     ('env = { id = "rlcore/Hallway-v0" }',
      'env = { bandit = "bernoulli", means = [0.1, 0.2], std = 1 }',
      "grid[0].env[0].std", "1"),
+    ('env = { id = "rlcore/Hallway-v0" }', 'env = { id = "rlcore/Hallway-v0", num_envs = 0 }',
+     "grid[0].env[0].num_envs", "must be an integer >= 1; got 0"),
+    ('env = { id = "rlcore/Hallway-v0" }',
+     'env = { id = "rlcore/Hallway-v0", num_envs = true }', "grid[0].env[0].num_envs", "True"),
+    ('env = { id = "rlcore/Hallway-v0" }',
+     'env = { bandit = "bernoulli", means = [0.1, 0.2], num_envs = 2 }',
+     "grid[0].env[0].num_envs", "unknown key 'num_envs'"),
     ("[[grid]]", "[experiment]\nseeds = 0\n[[grid]]", "experiment.seeds", "0"),
     ("[[grid]]", "[experiment]\nseed = -1\n[[grid]]", "experiment.seed", "-1"),
     ("[[grid]]", "[experiment]\ncolour = 'red'\n[[grid]]", "experiment.colour", "'red'"),

@@ -59,6 +59,22 @@ def test_every_mdp_learner_has_a_case() -> None:
     assert set(MDP_LEARNERS) <= set(CASES)
 
 
+@pytest.mark.parametrize("name", MDP_LEARNERS)
+def test_the_vector_column_says_which_learners_build_on_a_vector_env(name: str) -> None:
+    from rlcore.envs import make_registered_vector
+
+    _deterministic(name)
+    env_id, kwargs, settings, _, _ = CASES[name]
+    row = LEARNERS[name]
+    envs = make_registered_vector(env_id, 2, kwargs)
+    if row.vector:
+        learner = row.learner_class(envs, seed=0, **settings)
+        assert learner.vector and learner.num_envs == 2
+    else:
+        with pytest.raises(ValueError, match=r"needs a gymnasium\.Env|not a vector env"):
+            row.learner_class(envs, seed=0, **settings)
+
+
 def _deterministic(name: str) -> None:
     if name in DEEP:
         import torch

@@ -131,3 +131,14 @@ def test_the_installed_command_prints_one_line(tmp_path: Path) -> None:
     assert result.returncode == 1 and result.stdout == ""
     assert result.stderr.startswith("Error: FrozenLake-v1 could not be made with map_name='9x9'")
     assert result.stderr.count("\n") == 1
+
+
+@pytest.mark.skipif(importlib.util.find_spec("torch") is None, reason="needs torch")
+def test_a_vector_dqn_file_on_another_env_is_one_line(tmp_path: Path) -> None:
+    from rlcore.deep import DQN
+    from rlcore.envs import make_registered_vector
+
+    path = tmp_path / "dqn.safetensors"
+    DQN(make_registered_vector("CartPole-v1", 2), net_arch=(8,), buffer_size=100).save(path)
+    line = _one_error_line("evaluate", str(path), "--env", "Acrobot-v1")
+    assert "CartPole-v1" in line and "Acrobot-v1" in line

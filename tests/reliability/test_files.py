@@ -377,3 +377,25 @@ def _paths(node: Any, prefix: tuple[str, ...] = ()) -> Any:
         for key, value in node.items():
             yield (*prefix, key)
             yield from _paths(value, (*prefix, key))
+
+
+@pytest.mark.skipif(not HAS_TORCH, reason="needs torch")
+@pytest.mark.parametrize("count", [10**9, 0, "4", True])
+def test_rlcore_evaluate_builds_no_more_sub_envs_than_it_allows(
+    tmp_path: Path, count: Any
+) -> None:
+    from click.testing import CliRunner
+
+    from rlcore.cli import main
+    from rlcore.cli.evaluate import MAX_SUB_ENVS
+    from rlcore.deep import DQN
+    from rlcore.envs import make_registered_vector
+
+    source = tmp_path / "vector.safetensors"
+    DQN(make_registered_vector("CartPole-v1", 2), net_arch=(4,), buffer_size=50).save(source)
+    bad = craft(source, tmp_path / "bad.safetensors", _set("state", "vector", "num_envs",
+                                                           value=count))  # fmt: skip
+    result = CliRunner().invoke(main, ["evaluate", str(bad), "--env", "CartPole-v1"])
+    assert result.exit_code != 0 and "Traceback" not in result.output
+    assert str(bad) in result.output and f"[1, {MAX_SUB_ENVS}]" in result.output
+    assert repr(count) in result.output
