@@ -56,6 +56,7 @@ from rlcore.deep.adam import KeptAdam
 from rlcore.deep.batched_envs import SingleSeeds, VectorSeeds, lockstep_refusal, vector_env
 from rlcore.deep.config import DQNConfig, batch_refusal, step_schedule, vector_schedule
 from rlcore.deep.dqn import DQN
+from rlcore.deep.heap import keep_freed_heap
 from rlcore.deep.losses import mean_loss_and_gradient, td_targets
 from rlcore.deep.networks import SharedQNetwork
 from rlcore.deep.replay import DEFAULT_MEMORY_LIMIT, FIELDS
@@ -69,25 +70,6 @@ __all__ = ["BatchedDQN", "batch_refusal", "vector_env"]
 #: chunks give the floats of one pass, in activations that stay in the cache (K x 256 rows
 #: x 128 floats is 2 MB).
 _TARGET_ROWS = 256
-#: Freed memory glibc's malloc keeps at the top of the heap (M_TOP_PAD), asked for once by
-#: :class:`BatchedDQN`: a training round allocates and frees a few MB (the round's batches
-#: and targets), and with the default the heap is trimmed after it and faulted in again.
-_TOP_PAD = 64 * 2**20
-
-
-def _keep_freed_memory() -> None:
-    """Ask glibc's malloc (Linux) to keep :data:`_TOP_PAD` bytes of freed heap; else nothing."""
-    import ctypes
-    import ctypes.util
-    import sys
-
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        libc.mallopt(-2, _TOP_PAD)  # M_TOP_PAD
-    except (OSError, AttributeError):  # pragma: no cover - not glibc
-        return
 
 
 def _envs(learner: DQN) -> str:
@@ -192,7 +174,7 @@ class BatchedDQN:
     # -- construction ---------------------------------------------------------------------
     def _adopt(self, learners: list[DQN]) -> None:
         _check_lockstep(learners)
-        _keep_freed_memory()
+        keep_freed_heap()
         first = learners[0]
         self.learners_: list[DQN] = learners
         self.config: DQNConfig = first.config

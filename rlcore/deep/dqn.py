@@ -38,6 +38,7 @@ from rlcore.budget import Budget, RecordsEpisodes
 from rlcore.configuration import build_config
 from rlcore.deep.adam import flush_subnormal_moments
 from rlcore.deep.config import DQNConfig, step_schedule, vector_schedule
+from rlcore.deep.heap import keep_freed_heap
 from rlcore.deep.loop import (
     EpisodeProgress,
     VectorProgress,
@@ -532,6 +533,7 @@ class DQN(RecordsEpisodes):
         :class:`rlcore.budget.CallbackPoints`; returning False stops learning there.
         """
         budget = Budget.of(total_steps, episodes)
+        keep_freed_heap()
         if self.vector:
             run_vector_loop(self, budget, callback, progress)
         else:
