@@ -1,4 +1,7 @@
-"""Adam's moments kept out of the subnormal range (:func:`flush_subnormal_moments`).
+"""The DQN learners' optimizer step, the floats of torch's own with less bookkeeping.
+
+Adam (:class:`KeptAdam`), its moments kept out of the subnormal range
+(:func:`flush_subnormal_moments`), and the gradient clipping (:func:`clip_grad_norm`).
 
 A weight whose gradient stays zero (a dead ReLU unit's) has its first moment multiplied by
 beta1 = 0.9 at every step, so it sinks below float32's smallest normal number (1.18e-38)
@@ -36,7 +39,7 @@ import numba.typed
 import numpy as np
 import torch
 
-__all__ = ["MOMENTS", "KeptAdam", "flush_subnormal_moments"]
+__all__ = ["MOMENTS", "KeptAdam", "clip_grad_norm", "flush_subnormal_moments"]
 
 #: The moment buffers of torch's Adam, per parameter.
 MOMENTS = ("exp_avg", "exp_avg_sq")
@@ -80,8 +83,10 @@ class KeptAdam:
     addition counts them all), and calls the kernel ``optimizer.step()`` calls
     (``torch._fused_adam_``) with its arguments: the same floats (tests/deep/test_adam.py;
     the batched tests compare every seed with ``DQN``, which steps through
-    ``optimizer.step()``). For an optimizer nothing else steps or reloads: one parameter
-    group, no amsgrad, weight decay or maximize.
+    ``optimizer.step()``). One parameter group, no amsgrad, weight decay or maximize. A step
+    where some parameter has no gradient, or after anything else replaced the state's
+    tensors (``load_state_dict``; ``BatchedDQN.sync`` writing a seed's state into its
+    learner), goes through ``optimizer.step()`` again, and the state is kept anew.
     """
 
     def __init__(self, optimizer: torch.optim.Adam) -> None:
@@ -105,24 +110,58 @@ class KeptAdam:
         moments = [*self._moments[0], *self._moments[1]]
         self._arrays = numba.typed.List([m.detach().numpy().reshape(-1) for m in moments])
 
+    def _kept(self) -> bool:
+        """Whether the state still holds the kept tensors (nothing replaced them)."""
+        if self._moments is None:
+            return False
+        states = self.optimizer.state
+        for p, first, second, step in zip(self._params, *self._moments, self._steps,
+                                          strict=True):  # fmt: skip
+            state = states.get(p)
+            if (state is None or state.get("exp_avg") is not first
+                    or state.get("exp_avg_sq") is not second
+                    or state.get("step") is not step):  # fmt: skip
+                return False
+        return True
+
     def step(self) -> None:
         """One Adam step of every parameter from its ``grad``, then the subnormal flush."""
-        if self._moments is None:
+        grads = [p.grad for p in self._params]
+        if not self._kept() or any(grad is None for grad in grads):
             self.optimizer.step()
             flush_subnormal_moments(self.optimizer)
-            self._keep()
+            if all(p in self.optimizer.state for p in self._params):
+                self._keep()
             return
+        assert self._moments is not None
         group = self.optimizer.param_groups[0]
         beta1, beta2 = group["betas"]
-        grads = cast(list[torch.Tensor], [p.grad for p in self._params])
         with torch.no_grad():  # as optimizer.step() runs it
             self._counts.add_(1)
             torch._fused_adam_(
-                self._params, grads, *self._moments, [], self._steps, amsgrad=False,
+                self._params, cast(list[torch.Tensor], grads), *self._moments, [], self._steps,
+                amsgrad=False,
                 lr=group["lr"], beta1=beta1, beta2=beta2, weight_decay=0.0, eps=group["eps"],
                 maximize=False, grad_scale=None, found_inf=None,
             )  # fmt: skip
         _flush(self._arrays)
+
+
+def clip_grad_norm(parameters: list[torch.Tensor], max_norm: float) -> None:
+    """Scale the gradients to global L2 norm at most ``max_norm``, as torch does it.
+
+    ``torch.nn.utils.clip_grad_norm_(parameters, max_norm, foreach=True)`` for parameters of
+    one device and dtype (DQN's: float32 on the CPU), without its grouping by device and
+    dtype: the same kernels in the same order, hence the same floats
+    (tests/deep/test_adam.py), for a tenth of its time. Parameters without a gradient are
+    left out, as torch leaves them out.
+    """
+    grads = [p.grad for p in parameters if p.grad is not None]
+    if not grads:
+        return
+    norms = torch._foreach_norm(grads, 2.0)  # noqa: SLF001 - the kernel clip_grad_norm_ calls
+    total = torch.linalg.vector_norm(torch.stack(norms), 2.0)
+    torch._foreach_mul_(grads, torch.clamp(max_norm / (total + 1e-6), max=1.0))
 
 
 @numba.njit(cache=True, nogil=True)

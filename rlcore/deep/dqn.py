@@ -36,7 +36,7 @@ import torch
 
 from rlcore.budget import Budget, RecordsEpisodes
 from rlcore.configuration import build_config
-from rlcore.deep.adam import flush_subnormal_moments
+from rlcore.deep.adam import KeptAdam, clip_grad_norm
 from rlcore.deep.config import DQNConfig, step_schedule, vector_schedule
 from rlcore.deep.heap import keep_freed_heap
 from rlcore.deep.loop import (
@@ -137,6 +137,7 @@ class DQN(RecordsEpisodes):
         self.optimizer = torch.optim.Adam(
             self.q_network.parameters(), lr=config.learning_rate, fused=True
         )
+        self._adam = KeptAdam(self.optimizer)
         self.loss_function = LOSSES[config.loss]
         self.replay_buffer = ReplayBuffer.for_spaces(
             config.buffer_size,
@@ -422,14 +423,12 @@ class DQN(RecordsEpisodes):
         """
         q = self.q_network.evaluate(observations, actions)
         loss = self.loss_function(q, targets, weights)
-        self.optimizer.zero_grad(set_to_none=True)
+        for parameter in self._parameters:  # optimizer.zero_grad(set_to_none=True)
+            parameter.grad = None
         loss.backward()
         if self.config.max_grad_norm is not None:
-            torch.nn.utils.clip_grad_norm_(
-                self._parameters, self.config.max_grad_norm, foreach=True
-            )
-        self.optimizer.step()
-        flush_subnormal_moments(self.optimizer)
+            clip_grad_norm(self._parameters, self.config.max_grad_norm)
+        self._adam.step()  # optimizer.step(), then the subnormal moments flushed
         return loss.detach(), q.detach()
 
     def _train(self, gradient_steps: int) -> dict[str, float]:

@@ -1,12 +1,13 @@
 """Adam's subnormal moments set to zero: the parameters are those of torch's Adam unchanged."""
 
+import copy
+
 import gymnasium as gym
 import pytest
 
 torch = pytest.importorskip("torch")
 
 import rlcore.deep.adam as adam  # noqa: E402
-import rlcore.deep.dqn as dqn_module  # noqa: E402
 from rlcore.deep import DQN  # noqa: E402
 
 TINY = torch.finfo(torch.float32).tiny
@@ -55,14 +56,15 @@ def test_a_dqn_run_that_flushes_ends_with_the_weights_of_one_that_does_not(monke
                 "train_freq": 1, "gradient_steps": 1, "batch_size": 32, "buffer_size": 2000,
                 "horizon": 1500}  # fmt: skip
     flushed = []
+    flush = adam._flush  # what KeptAdam's steps and flush_subnormal_moments call
 
-    def counting(optimizer):
-        flushed.append(subnormal_count(optimizer))
-        adam.flush_subnormal_moments(optimizer)
+    def counting(arrays):
+        flushed.append(sum(int(((a != 0) & (abs(a) < TINY)).sum()) for a in arrays))
+        flush(arrays)
 
-    monkeypatch.setattr(dqn_module, "flush_subnormal_moments", counting)
+    monkeypatch.setattr(adam, "_flush", counting)
     flushing = DQN(gym.make("CartPole-v1"), seed=0, **settings).learn(1500)
-    monkeypatch.setattr(dqn_module, "flush_subnormal_moments", lambda optimizer: None)
+    monkeypatch.setattr(adam, "_flush", lambda arrays: None)
     plain = DQN(gym.make("CartPole-v1"), seed=0, **settings).learn(1500)
     assert sum(flushed) > 0
     assert subnormal_count(flushing.optimizer) == 0
@@ -100,6 +102,55 @@ def test_kept_adam_steps_as_optimizer_step_then_flushes():
         b.grad.zero_()
     kept.step()  # 0.9 x 1e-40 is subnormal
     assert kept_optimizer.state[twins[1][0]]["exp_avg"][0, 0].item() == 0.0
+
+
+def test_kept_adam_sees_replaced_state_and_missing_gradients():
+    torch.manual_seed(1)
+    shapes = [(4, 3), (4,)]
+    twins = [[torch.nn.Parameter(torch.randn(s)) for s in shapes] for _ in range(2)]
+    for a, b in zip(*twins, strict=True):
+        b.data.copy_(a.data)
+    plain = torch.optim.Adam(twins[0], lr=1e-2, fused=True)
+    kept_optimizer = torch.optim.Adam(twins[1], lr=1e-2, fused=True)
+    kept = adam.KeptAdam(kept_optimizer)
+    saved = None
+    for step in range(12):
+        gradients = [torch.randn(s) for s in shapes]
+        for a, b, g in zip(*twins, gradients, strict=True):
+            a.grad, b.grad = g.clone(), g.clone()
+        if step in (5, 6):  # a parameter without a gradient: its moments and count stay
+            twins[0][1].grad = twins[1][1].grad = None
+        if step == 3:  # (state_dict() holds the live tensors)
+            saved = copy.deepcopy(kept_optimizer.state_dict())
+        if step == 8:  # reloaded: new state tensors, which the kept ones must not shadow
+            plain.load_state_dict(copy.deepcopy(saved))
+            kept_optimizer.load_state_dict(copy.deepcopy(saved))
+        plain.step()
+        adam.flush_subnormal_moments(plain)
+        kept.step()
+    for a, b in zip(*twins, strict=True):
+        assert torch.equal(a, b)
+        for name in ("exp_avg", "exp_avg_sq", "step"):
+            assert torch.equal(plain.state[a][name], kept_optimizer.state[b][name])
+    # the bias's count: 3 steps before the save, then steps 8 to 11
+    assert kept_optimizer.state[twins[1][1]]["step"].item() == 3 + 4
+
+
+@pytest.mark.parametrize("max_norm", [0.5, 1e3])
+def test_clip_grad_norm_gives_torchs_floats(max_norm):
+    torch.manual_seed(2)
+    shapes = [(128, 4), (128,), (128, 128), (128,), (2, 128), (2,)]
+    for trial in range(5):
+        ours = [torch.nn.Parameter(torch.zeros(s)) for s in shapes]
+        theirs = [torch.nn.Parameter(torch.zeros(s)) for s in shapes]
+        for a, b in zip(ours, theirs, strict=True):
+            a.grad = torch.randn(a.shape) * 10.0 ** (trial - 2)
+            b.grad = a.grad.clone()
+        ours[1].grad = theirs[1].grad = None  # left out, as torch leaves it out
+        adam.clip_grad_norm(ours, max_norm)
+        torch.nn.utils.clip_grad_norm_(theirs, max_norm, foreach=True)
+        for a, b in zip(ours, theirs, strict=True):
+            assert (a.grad is None and b.grad is None) or torch.equal(a.grad, b.grad)
 
 
 def test_kept_adam_refuses_what_it_does_not_step():
