@@ -4,9 +4,10 @@ A training step allocates and frees tensors of tens of KB to a few MB (a round's
 activations, gradients and targets). With glibc's defaults the top of the heap is given back
 to the kernel once more than 128 KiB of it is free, and the next step faults the pages in
 again, zeroed: about 880,000 minor page faults in one DQN run of 50,000 steps at the
-defaults (CartPole-v1), 79,000 with 64 MiB kept. Both learners, :class:`~rlcore.deep.DQN`
-and :class:`~rlcore.deep.BatchedDQN`, ask for it when they learn; it holds for the whole
-process (on Linux with glibc; elsewhere nothing changes).
+defaults (CartPole-v1), 79,000 with 64 MiB kept. :class:`~rlcore.deep.DQN` asks for it
+when it learns (not when it is built or loaded to predict), :class:`~rlcore.deep.BatchedDQN`
+when it is built; it holds for the whole process (on Linux with glibc; elsewhere nothing
+changes).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Both DQN learners ask glibc to keep freed heap when they learn (rlcore.deep.heap)."""
+"""DQN (when it learns) and BatchedDQN (when built) ask glibc to keep freed heap, once."""
 
 from __future__ import annotations
 
