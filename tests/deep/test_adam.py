@@ -75,15 +75,27 @@ def test_a_dqn_run_that_flushes_ends_with_the_weights_of_one_that_does_not(monke
     assert flushing.episode_returns == plain.episode_returns
 
 
-def test_kept_adam_steps_as_optimizer_step_then_flushes():
-    torch.manual_seed(0)
-    shapes = [(3, 5), (1, 7), (16,)]
+def twin_optimizers(shapes):
+    """Equal parameters under torch's fused Adam and under KeptAdam (around another one)."""
     twins = [[torch.nn.Parameter(torch.randn(s)) for s in shapes] for _ in range(2)]
     for a, b in zip(*twins, strict=True):
         b.data.copy_(a.data)
     plain = torch.optim.Adam(twins[0], lr=1e-2, fused=True)
     kept_optimizer = torch.optim.Adam(twins[1], lr=1e-2, fused=True)
-    kept = adam.KeptAdam(kept_optimizer)
+    return twins, plain, kept_optimizer, adam.KeptAdam(kept_optimizer)
+
+
+def assert_same_steps(twins, plain, kept_optimizer):
+    for a, b in zip(*twins, strict=True):
+        assert torch.equal(a, b)
+        for name in ("exp_avg", "exp_avg_sq", "step"):
+            assert torch.equal(plain.state[a][name], kept_optimizer.state[b][name])
+
+
+def test_kept_adam_steps_as_optimizer_step_then_flushes():
+    torch.manual_seed(0)
+    shapes = [(3, 5), (1, 7), (16,)]
+    twins, plain, kept_optimizer, kept = twin_optimizers(shapes)
     for step in range(30):
         if step == 10:  # a schedule's new step size is read at every step
             plain.param_groups[0]["lr"] = kept_optimizer.param_groups[0]["lr"] = 3e-3
@@ -93,10 +105,7 @@ def test_kept_adam_steps_as_optimizer_step_then_flushes():
         plain.step()
         adam.flush_subnormal_moments(plain)
         kept.step()
-    for a, b in zip(*twins, strict=True):
-        assert torch.equal(a, b)
-        for name in ("exp_avg", "exp_avg_sq", "step"):
-            assert torch.equal(plain.state[a][name], kept_optimizer.state[b][name])
+    assert_same_steps(twins, plain, kept_optimizer)
     kept_optimizer.state[twins[1][0]]["exp_avg"][0, 0] = 1e-40
     for b in twins[1]:
         b.grad.zero_()
@@ -107,12 +116,7 @@ def test_kept_adam_steps_as_optimizer_step_then_flushes():
 def test_kept_adam_sees_replaced_state_and_missing_gradients():
     torch.manual_seed(1)
     shapes = [(4, 3), (4,)]
-    twins = [[torch.nn.Parameter(torch.randn(s)) for s in shapes] for _ in range(2)]
-    for a, b in zip(*twins, strict=True):
-        b.data.copy_(a.data)
-    plain = torch.optim.Adam(twins[0], lr=1e-2, fused=True)
-    kept_optimizer = torch.optim.Adam(twins[1], lr=1e-2, fused=True)
-    kept = adam.KeptAdam(kept_optimizer)
+    twins, plain, kept_optimizer, kept = twin_optimizers(shapes)
     saved = None
     for step in range(12):
         gradients = [torch.randn(s) for s in shapes]
@@ -128,10 +132,7 @@ def test_kept_adam_sees_replaced_state_and_missing_gradients():
         plain.step()
         adam.flush_subnormal_moments(plain)
         kept.step()
-    for a, b in zip(*twins, strict=True):
-        assert torch.equal(a, b)
-        for name in ("exp_avg", "exp_avg_sq", "step"):
-            assert torch.equal(plain.state[a][name], kept_optimizer.state[b][name])
+    assert_same_steps(twins, plain, kept_optimizer)
     # the bias's count: 3 steps before the save, then steps 8 to 11
     assert kept_optimizer.state[twins[1][1]]["step"].item() == 3 + 4
 
