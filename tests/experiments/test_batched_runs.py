@@ -243,13 +243,16 @@ def test_each_batched_reinforce_run_equals_the_run_alone(tmp_path: Path) -> None
     assert not any(batchable(spec) for spec in expand_runs(experiment(linear)))
 
 
-def test_dqn_seeds_on_vector_envs_batch_and_equal_the_runs_alone(tmp_path: Path) -> None:
+@pytest.mark.parametrize("backend", ["serial", "process"])
+def test_dqn_seeds_on_vector_envs_batch_and_equal_the_runs_alone(
+    tmp_path: Path, backend: str
+) -> None:
     pytest.importorskip("torch")
     text = DQN_TOML.replace('label = "pole"', 'num_envs = 3, label = "pole"')
     specs = expand_runs(experiment(text))
     assert all(spec.env.num_envs == 3 and batchable(spec) for spec in specs)
-    batched = run_experiment(experiment(text), tmp_path / "batched", backend="serial",
-                             progress=False)  # fmt: skip
+    batched = run_experiment(experiment(text), tmp_path / "batched", backend=backend,
+                             workers=2, progress=False)  # fmt: skip
     alone = run_experiment(experiment(text), tmp_path / "alone", backend="serial",
                            progress=False, batch=False)  # fmt: skip
     assert batched.complete and alone.complete
