@@ -85,8 +85,9 @@ def _has_deep_learners(spec: Experiment) -> bool:
 def _list_learners() -> None:
     """Each learner's name, kind and summary, then its settings and their defaults."""
     for name, row in LEARNERS.items():
-        click.echo("\n".join(textwrap.wrap(f"{name:22s} {row.kind:7s} {row.summary}", 100,
-                                            subsequent_indent=" " * 31)))
+        vector = " Trains on vector envs too (an env's num_envs)." if row.vector else ""
+        click.echo("\n".join(textwrap.wrap(f"{name:22s} {row.kind:7s} {row.summary}{vector}",
+                                            100, subsequent_indent=" " * 31)))
         settings = [
             f"{info.name}={default_text(info.default)}" for info in describe(row.config_type)
         ]

@@ -76,4 +76,14 @@ def test_list_learners_shows_one_learners_keys_defaults_and_docs():
     assert "``" not in result.output and all(len(line) <= 100 for line in lines)
     every = CliRunner().invoke(main, ["experiment", "--list-learners"])
     assert every.exit_code == 0 and "thompson" in every.output
+    headers: dict[str, str] = {}  # a learner's name line and its wrapped summary
+    name = ""
+    for line in every.output.splitlines():
+        if not line.startswith(" "):
+            name = line.split()[0]
+            headers[name] = line
+        elif line.startswith(" " * 31):
+            headers[name] += " " + line.strip()
+    vector = [name for name, header in headers.items() if "vector envs" in header]
+    assert vector == ["dqn", "reinforce"]  # the registry's vector column
     assert all(len(line) <= 100 for line in every.output.splitlines())
