@@ -65,11 +65,23 @@ def test_train_num_envs_is_the_library_run_on_that_vector_env_and_evaluate_loads
     assert greedy(shown.output) == greedy(result.output) and greedy(shown.output)
 
 
-def test_num_envs_is_an_option_of_the_vector_learners_only():
+def test_num_envs_is_an_option_of_the_vector_learners_only(tmp_path):
+    from rlcore.envs import make_registered_vector
+    from rlcore.policy_search import Reinforce
+    from rlcore.saving import load_file
+
+    path = tmp_path / "reinforce.safetensors"
     result = CliRunner().invoke(main, ["train", "reinforce", "--env", "CartPole-v1",
-                                       "--num-envs", "2", "--steps", "200",
-                                       "--eval-episodes", "1", "--no-progress"])  # fmt: skip
+                                       "--num-envs", "2", "--steps", "200", "--seed", "3",
+                                       "--eval-episodes", "1", "--no-progress",
+                                       "--save", str(path)])  # fmt: skip
     assert result.exit_code == 0, result.output
+    alone = Reinforce(make_registered_vector("CartPole-v1", 2), seed=3).learn(200)
+    alone.save(tmp_path / "alone.safetensors")
+    saved, expected = load_file(path), load_file(tmp_path / "alone.safetensors")
+    assert saved.state["vector"]["num_envs"] == 2 and saved.state == expected.state
+    for name, array in expected.arrays.items():
+        assert (saved.arrays[name] == array).all(), name
     refused = CliRunner().invoke(main, ["train", "q-learning", "--env", "FrozenLake-v1",
                                         "--num-envs", "2", "--steps", "10"])  # fmt: skip
     assert refused.exit_code != 0 and "No such option '--num-envs'" in refused.output
