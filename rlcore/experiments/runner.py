@@ -385,10 +385,26 @@ def _run_processes(
     try:
         futures = {pool.submit(_execute_job, job) for job in jobs}
         yield from _as_completed(futures, Future.result)
+    except BaseException:  # Ctrl-C, a dead worker, or the loop abandoned
+        _stop_workers(pool)
+        raise
     finally:
         for future in futures:
             future.cancel()
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """End the pool's workers now, before they take another job.
+
+    A worker that Ctrl-C reaches hands its KeyboardInterrupt back as its job's error and takes
+    the next job already in the pool's call queue, which ``cancel`` cannot reach
+    (CPython issue 125886): ``shutdown(wait=True)`` then waited for that whole run. The runs a
+    worker leaves ``running`` are marked failed by the runner and redone on resume, as after a
+    SIGKILL; the store's attempts fence out anything a dying worker wrote.
+    """
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        process.terminate()
 
 
 def _as_completed(pending: set[Any], result: Callable[[Any], list[str]]) -> Iterator[str]:
