@@ -400,8 +400,7 @@ def _batch_learning(first: RunSpec) -> Any:
     if learner_spec(first.learner).class_name == "Reinforce":
         box = isinstance(env.observation_space, gym.spaces.Box)
         discrete = isinstance(env.action_space, gym.spaces.Discrete)
-        one_env = first.env.num_envs is None
-        return _learn_reinforce_batch if box and discrete and one_env else None
+        return _learn_reinforce_batch if box and discrete else None  # the MLP softmax's spaces
     from rlcore.tabular.simulator import kernel_env
 
     if isinstance(kernel_env(env), str):
