@@ -29,12 +29,11 @@ import gymnasium as gym
 import numpy as np
 
 from rlcore.budget import Budget
+from rlcore.policy_search.checkpoint import rebuild_learner, save_learner
 from rlcore.policy_search.config import FiniteDifferenceConfig
 from rlcore.policy_search.loop import (
     PolicySearchLearner,
-    rebuild_learner,
     run_episodes,
-    save_learner,
 )
 from rlcore.saving import load_file
 from rlcore.seeding import generator_from_state
@@ -247,7 +246,7 @@ class FiniteDifference(PolicySearchLearner):
         """Rebuild a learner saved by :meth:`save`, ready to go on learning exactly.
 
         Without ``env``, the file's registered env id is made; the policy is sized by the
-        env (see :func:`~rlcore.policy_search.loop.rebuild_learner`).
+        env (see :func:`~rlcore.policy_search.checkpoint.rebuild_learner`).
         """
         saved = load_file(path, learner=cls.__name__)
         with saved.reading():

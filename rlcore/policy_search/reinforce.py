@@ -35,14 +35,13 @@ import numpy as np
 
 from rlcore.budget import Budget
 from rlcore.policy_search.baselines import BASELINES, RunningScale
+from rlcore.policy_search.checkpoint import rebuild_learner, save_learner
 from rlcore.policy_search.config import ReinforceConfig
 from rlcore.policy_search.loop import (
     PolicySearchLearner,
     discounted_returns,
-    rebuild_learner,
     run_episodes,
     run_vector_episodes,
-    save_learner,
 )
 from rlcore.policy_search.optimizers import OPTIMIZERS
 from rlcore.policy_search.policies import softmax
@@ -347,7 +346,7 @@ class Reinforce(PolicySearchLearner):
         """Rebuild a learner saved by :meth:`save`, ready to go on learning exactly.
 
         Without ``env``, the file's registered env id is made; the policy is sized by the
-        env (see :func:`~rlcore.policy_search.loop.rebuild_learner`).
+        env (see :func:`~rlcore.policy_search.checkpoint.rebuild_learner`).
         """
         saved = load_file(path, learner=cls.__name__)
         with saved.reading():
