@@ -34,7 +34,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 
 from rlcore.deep.loop import begin_episode, begin_vector
-from rlcore.envs.cartpoles import CartPoles, cartpoles_refusal
+from rlcore.envs.cartpoles import CartPoles, cartpoles_refusal, vector_cartpoles
 from rlcore.envs.registration import make_registered_vector
 from rlcore.envs.vector import step_vector_env
 
@@ -79,20 +79,6 @@ def lockstep_refusal(learners: list[Any]) -> str | None:
     if len(overshoots) > 1:
         return "learners whose last learn calls ran past their budgets by different steps"
     return None
-
-
-def _compiled_cartpoles(envs: list[Any]) -> CartPoles | None:
-    """One :class:`CartPoles` over all sub-envs if each env is a SAME_STEP SyncVectorEnv of them."""
-    subenvs = []
-    for env in envs:
-        if type(env) is not gym.vector.SyncVectorEnv:
-            return None
-        if AutoresetMode(env.metadata["autoreset_mode"]) != AutoresetMode.SAME_STEP:
-            return None
-        subenvs.extend(env.envs)
-    if any(cartpoles_refusal(sub) is not None for sub in subenvs):
-        return None
-    return CartPoles(subenvs)
 
 
 class SingleSeeds:
@@ -202,7 +188,7 @@ class VectorSeeds:
         self.mode = learners[0].autoreset_mode
         self._generators = [learner.explore_rng for learner in learners]
         self._counts = [int(learner.action_space.n) for learner in learners]
-        self.cartpoles = _compiled_cartpoles([learner.env for learner in learners])
+        self.cartpoles = vector_cartpoles([learner.env for learner in learners])
         """All K x n sub-envs as one compiled CartPole computation, or None (one by one)."""
         self.subenvs: list[Any] = (
             [sub for learner in learners for sub in learner.env.envs]

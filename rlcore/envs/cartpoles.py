@@ -29,8 +29,9 @@ import gymnasium as gym
 import numba
 import numpy as np
 from gymnasium.envs.classic_control import CartPoleEnv
+from gymnasium.vector import AutoresetMode
 
-__all__ = ["CartPoles", "cartpoles_refusal"]
+__all__ = ["CartPoles", "cartpoles_refusal", "vector_cartpoles"]
 
 _TRANSPARENT = (gym.wrappers.OrderEnforcing, gym.wrappers.PassiveEnvChecker)
 #: TimeLimit keeps its count in this attribute and offers no public way to set it, which
@@ -64,6 +65,25 @@ def cartpoles_refusal(env: Any) -> str | None:
     if inner.render_mode is not None:
         return f"render_mode={inner.render_mode!r}"
     return None
+
+
+def vector_cartpoles(vector_envs: Sequence[Any]) -> CartPoles | None:
+    """One :class:`CartPoles` over the sub-envs of all ``vector_envs``, in order, or None.
+
+    Each must be a ``SyncVectorEnv`` in autoreset mode SAME_STEP whose sub-envs
+    :class:`CartPoles` takes; an ended sub-env is then reset with its own ``reset()``, as
+    ``SyncVectorEnv.step`` resets it (the caller's part, followed by :meth:`CartPoles.started`).
+    """
+    subenvs = []
+    for env in vector_envs:
+        if type(env) is not gym.vector.SyncVectorEnv:
+            return None
+        if AutoresetMode(env.metadata["autoreset_mode"]) != AutoresetMode.SAME_STEP:
+            return None
+        subenvs.extend(env.envs)
+    if any(cartpoles_refusal(sub) is not None for sub in subenvs):
+        return None
+    return CartPoles(subenvs)
 
 
 class CartPoles:

@@ -328,9 +328,8 @@ def batchable(spec: RunSpec) -> bool:
     Its learner's registry row says so and its budget is in steps. A tabular learner also
     needs epsilon-greedy or greedy exploration and ``fast=True``; DQN a configuration
     :class:`~rlcore.deep.BatchedDQN` takes (:func:`rlcore.deep.config.batch_refusal`);
-    REINFORCE the MLP softmax policy and one env per seed
-    (:class:`~rlcore.policy_search.BatchedReinforce`); DQN seeds on vector envs
-    (``num_envs``) step as one batch of vector envs.
+    REINFORCE the MLP softmax policy (:class:`~rlcore.policy_search.BatchedReinforce`).
+    Seeds on vector envs (``num_envs``) step as one batch of vector envs, each as alone.
     Whether the env can be batched is known only once made: :func:`execute_batch` runs the
     seeds one by one when it cannot.
     """
@@ -341,8 +340,8 @@ def batchable(spec: RunSpec) -> bool:
         from rlcore.deep.config import batch_refusal
 
         return batch_refusal(config) is None
-    if row.class_name == "Reinforce":  # BatchedReinforce steps one env per seed
-        return spec.env.num_envs is None and config.policy in ("auto", "mlp_softmax")
+    if row.class_name == "Reinforce":
+        return config.policy in ("auto", "mlp_softmax")
     return (
         getattr(config, "exploration", None) in ("epsilon_greedy", "greedy")
         and getattr(config, "fast", False) is True

@@ -34,6 +34,8 @@ from tqdm import tqdm
 
 from rlcore.budget import CallbackPoints
 from rlcore.envs.cartpoles import CartPoles, cartpoles_refusal
+from rlcore.envs.registration import make_registered_vector
+from rlcore.policy_search.batched_vector import learn_vector_seeds
 from rlcore.policy_search.config import ReinforceConfig
 from rlcore.policy_search.policies import softmax
 from rlcore.policy_search.reinforce import Episode, Reinforce
@@ -48,8 +50,6 @@ def reinforce_batch_refusal(learner: Any) -> str | None:
 
     if not isinstance(learner, Reinforce):
         return f"{type(learner).__name__} is not Reinforce"
-    if learner.vector:
-        return "it learns from a vector env (a batch's seeds step one env each)"
     if not isinstance(learner.policy, MLPSoftmaxPolicy):
         return f"policy {type(learner.policy).__name__} (only the MLP softmax is batched)"
     return None
@@ -59,8 +59,12 @@ class BatchedReinforce:
     """K seeds of :class:`~rlcore.policy_search.Reinforce` (MLP softmax) trained together.
 
     Args:
-        make_env: a registered env id, or a function returning a fresh env (one per seed).
+        make_env: a registered env id, or a function returning a fresh env (one per seed),
+            a gymnasium env or a vector env.
         seeds: the K seeds.
+        num_envs: with an env id, each seed learns from its own vector env of ``num_envs``
+            sub-envs (:func:`rlcore.envs.make_registered_vector`), as
+            ``Reinforce(vector_env, seed=s)`` learns from it.
         config: a :class:`~rlcore.policy_search.ReinforceConfig` shared by all (None: its
             defaults); ``settings`` override its fields.
 
@@ -75,10 +79,19 @@ class BatchedReinforce:
         make_env: str | Callable[[], gym.Env[Any, Any]],
         seeds: Iterable[int],
         *,
+        num_envs: int | None = None,
         config: ReinforceConfig | None = None,
         **settings: Any,
     ) -> None:
-        factory = (lambda: gym.make(make_env)) if isinstance(make_env, str) else make_env
+        factory: Any = make_env
+        if isinstance(make_env, str):
+            if num_envs is None:
+                factory = lambda: gym.make(make_env)  # noqa: E731
+            else:
+                count = check_integer(num_envs, "num_envs", minimum=1)
+                factory = lambda: make_registered_vector(make_env, count)  # noqa: E731
+        elif num_envs is not None:
+            raise ValueError("num_envs goes with an env id; make_env makes its own envs")
         if not callable(factory):
             raise ValueError(f"make_env must be an env id or a function; got {make_env!r}")
         self._adopt([Reinforce(factory(), seed=s, config=config, **settings) for s in seeds])
@@ -103,6 +116,12 @@ class BatchedReinforce:
                 raise ValueError(f"learner {index}'s policy has other layer sizes than learner 0's")
         if len({id(learner.env.unwrapped) for learner in learners}) < len(learners):
             raise ValueError("every learner of a batch needs its own env; two share one")
+        sizes = {learner.num_envs if learner.vector else None for learner in learners}
+        if len(sizes) > 1:
+            raise ValueError("a batch's learners all learn from one env, or all from vector envs "
+                             f"of as many sub-envs; got {sorted(sizes, key=str)}")
+        self.vector = learners[0].vector
+        """Whether the seeds learn from vector envs (:mod:`rlcore.policy_search.batched_vector`)."""
         self.learners: list[Reinforce] = learners
         """The K seeds: ordinary Reinforce learners, always up to date."""
         # The K policies' weights, stacked: (K, out, in) and (K, out, 1); each policy keeps
@@ -117,7 +136,9 @@ class BatchedReinforce:
         self._biases = [bias[:, :, None] for bias in self.layers[1::2]]
         envs = [learner.env for learner in learners]
         self.cartpoles = (
-            CartPoles(envs) if all(cartpoles_refusal(env) is None for env in envs) else None
+            CartPoles(envs)
+            if not self.vector and all(cartpoles_refusal(env) is None for env in envs)
+            else None
         )
 
     @property
@@ -162,6 +183,9 @@ class BatchedReinforce:
         returning False stops that seed.
         """
         check_integer(total_steps, "total_steps", minimum=0)
+        if self.vector:
+            learn_vector_seeds(self.learners, total_steps, callback, progress)
+            return self
         learners, poles = self.learners, self.cartpoles
         count = len(learners)
         goals = [lr.progress.steps - lr.progress.overshoot + total_steps for lr in learners]

@@ -65,6 +65,7 @@ __all__ = [
     "PolicySearchLearner",
     "VectorEpisodeLearner",
     "autoreset_mode",
+    "begin_vector",
     "discounted_returns",
     "resumed_env_seed",
     "run_episodes",
@@ -198,7 +199,8 @@ class VectorEpisodeLearner(Protocol):
         """Extend each stepped sub-env's trajectory; learn from the episodes that ended."""
 
 
-def _begin_vector(learner: VectorEpisodeLearner) -> np.ndarray:
+def begin_vector(learner: VectorEpisodeLearner) -> np.ndarray:
+    """Reset ``learner``'s vector env (seeded as the module docstring says); its observations."""
     progress = learner.progress
     seed = (
         resumed_env_seed(learner.seed, progress.steps) if progress.env_seeded
@@ -242,7 +244,7 @@ def run_vector_episodes(
         ) and (episode_goal is None or progress.episodes < episode_goal):
             observations, resetting = progress.observations, progress.resetting
             if observations is None or resetting is None:
-                observations = _begin_vector(learner)
+                observations = begin_vector(learner)
                 resetting = np.zeros(len(observations), dtype=bool)
             old_steps, old_episodes = progress.steps, progress.episodes
             actions = learner.act_batch(observations, ~resetting)

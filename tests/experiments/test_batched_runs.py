@@ -271,14 +271,17 @@ def record_of(tmp_path: Path, text: str) -> dict[str, Any]:
     return record(tmp_path / "other")
 
 
-def test_reinforce_on_a_vector_env_runs_alone_and_q_learning_refuses_one(tmp_path: Path) -> None:
+def test_reinforce_seeds_on_vector_envs_batch_and_q_learning_refuses_one(tmp_path: Path) -> None:
     pytest.importorskip("torch")
     text = (DQN_TOML.replace('label = "pole"', 'num_envs = 2, label = "pole"')
             .split("[[grid.learner]]")[0] + '[[grid.learner]]\nname = "reinforce"\n')  # fmt: skip
-    assert not any(batchable(spec) for spec in expand_runs(experiment(text)))
-    result = run_experiment(experiment(text), tmp_path / "reinforce", backend="serial",
-                            progress=False)  # fmt: skip
-    assert result.complete and result.total == 3
+    assert all(batchable(spec) for spec in expand_runs(experiment(text)))
+    batched = run_experiment(experiment(text), tmp_path / "batched", backend="process",
+                             workers=2, progress=False)  # fmt: skip
+    alone = run_experiment(experiment(text), tmp_path / "alone", backend="serial",
+                           progress=False, batch=False)  # fmt: skip
+    assert batched.complete and batched.total == 3 and alone.complete
+    assert record(tmp_path / "batched") == record(tmp_path / "alone")
     lake = text.replace('"CartPole-v1"', '"FrozenLake-v1"').replace('"reinforce"', '"q-learning"')
     with pytest.raises(ExperimentError, match=(
         r"learner 'q-learning' on env 'pole': q-learning learns from one env, not a vector env "

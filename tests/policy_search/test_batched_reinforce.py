@@ -99,8 +99,5 @@ def test_what_it_cannot_batch_is_refused():
         BatchedReinforce.from_learners([shared, Reinforce(shared.env, seed=1)])
     with pytest.raises(ValueError, match="make_env must be"):
         BatchedReinforce(None, [0])
-    vector = Reinforce(gym.make_vec("CartPole-v1", num_envs=2, vectorization_mode="sync"))
-    with pytest.raises(ValueError, match="learner 0: it learns from a vector env"):
-        BatchedReinforce.from_learners([vector])
     with pytest.raises(ValueError, match="total_steps"):
         BatchedReinforce(cartpole, [0]).learn(-5)

@@ -1,0 +1,152 @@
+"""K seeds of REINFORCE on vector envs, stepped together as each would step alone.
+
+:class:`~rlcore.policy_search.BatchedReinforce` of learners on vector envs (one vector env
+of n sub-envs per seed) runs :func:`learn_vector_seeds`: every seed takes the vector steps
+:func:`~rlcore.policy_search.loop.run_vector_episodes` takes for it alone (its own
+``act_batch`` and ``update_batch``, its own stopping rule and callback points), in lockstep
+with the others. What is shared is the env stepping: the K x n cart-poles of SAME_STEP
+SyncVectorEnvs of ``gym.make("CartPole-v1")`` (what :func:`rlcore.envs.make_registered_vector`
+makes) are stepped as one compiled computation (:func:`rlcore.envs.cartpoles.vector_cartpoles`),
+each ended sub-env reset with its own ``reset()`` as ``SyncVectorEnv.step`` resets it; other
+vector envs are stepped one by one through :func:`rlcore.envs.vector.step_vector_env`. So
+each seed is its run alone, bit for bit; the vector env's buffers of its last ``step`` are
+not rewritten (its sub-envs are left as its steps leave them, and the learner's
+``progress`` holds where each stands).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from rlcore.budget import CallbackPoints
+from rlcore.envs.cartpoles import CartPoles, vector_cartpoles
+from rlcore.envs.vector import step_vector_env
+from rlcore.policy_search.loop import begin_vector
+
+__all__ = ["learn_vector_seeds"]
+
+
+def learn_vector_seeds(
+    learners: list[Any],
+    total_steps: int,
+    callback: Callable[[Any], bool | None] | None,
+    show_progress: bool,
+) -> None:
+    """Each learner's ``run_vector_episodes(learner, Budget(total_steps), callback)``, together."""
+    count = len(learners)
+    goals = [lr.progress.steps - lr.progress.overshoot + total_steps for lr in learners]
+    points = CallbackPoints(callback) if callback is not None else None
+    active = [not (callback is not None and callback(lr) is False) for lr in learners]
+    at_end, due = [True] * count, [False] * count  # a call starts at an episode end
+    stepper = _Stepper(learners)
+    with tqdm(total=total_steps * count, unit="step", disable=not show_progress) as bar:
+        try:
+            while True:
+                for k, learner in enumerate(learners):
+                    if active[k] and learner.progress.steps >= goals[k] and at_end[k]:
+                        active[k] = False
+                rows = [k for k in range(count) if active[k]]
+                if not rows:
+                    break
+                begun = [stepper.begin(k) for k in rows]
+                actions = [learners[k].act_batch(observations, ~resetting)
+                           for k, (observations, resetting) in zip(rows, begun, strict=True)]
+                steps = stepper.step(rows, [learners[k].env_actions(a) for k, a in
+                                            zip(rows, actions, strict=True)])  # fmt: skip
+                for k, (observations, _), taken, step in zip(rows, begun, actions, steps,
+                                                              strict=True):  # fmt: skip
+                    learner = learners[k]
+                    progress = learner.progress
+                    old_steps, old_episodes = progress.steps, progress.episodes
+                    learner.update_batch(observations, taken, step.rewards, step.ended,
+                                         step.terminated, step.stepped)  # fmt: skip
+                    progress.observations, progress.resetting = step.observations, step.resetting
+                    bar.update(progress.steps - old_steps)
+                    at_end[k] = progress.episodes > old_episodes
+                    if points is None:
+                        continue
+                    due[k] = due[k] or points.crossed(old_steps, progress.steps)
+                    every = points.every_episodes
+                    if at_end[k] and (due[k] or (
+                        every is not None and progress.episodes // every > old_episodes // every
+                    )):
+                        due[k] = False
+                        active[k] = callback(learner) is not False  # type: ignore[misc]
+        finally:
+            stepper.write_back()
+    for learner, goal in zip(learners, goals, strict=True):
+        learner.progress.overshoot = max(0, learner.progress.steps - goal)
+        learner.progress.episode_overshoot = 0
+
+
+class _Stepped:
+    """The part of :class:`rlcore.envs.vector.VectorTransitions` the loop reads."""
+
+    def __init__(self, rewards: np.ndarray, ended: np.ndarray, terminated: np.ndarray,
+                 observations: np.ndarray) -> None:  # fmt: skip
+        self.rewards, self.ended, self.terminated = rewards, ended, terminated
+        self.stepped = np.ones(ended.size, dtype=bool)  # SAME_STEP: every sub-env steps
+        self.observations = observations
+        self.resetting = np.zeros(ended.size, dtype=bool)
+
+
+class _Stepper:
+    """The K vector envs: one compiled CartPole computation where it can be, else one by one."""
+
+    def __init__(self, learners: list[Any]) -> None:
+        self.learners = learners
+        self.num_envs = int(learners[0].num_envs)
+        self.cartpoles: CartPoles | None = vector_cartpoles([lr.env for lr in learners])
+        self.subenvs = (
+            [sub for lr in learners for sub in lr.env.envs] if self.cartpoles is not None else []
+        )
+        if self.cartpoles is not None:
+            for k, learner in enumerate(learners):
+                if learner.progress.observations is not None:  # episodes in progress
+                    self._started(k)
+
+    def _started(self, k: int) -> None:
+        assert self.cartpoles is not None
+        for index in range(k * self.num_envs, (k + 1) * self.num_envs):
+            self.cartpoles.started(index)
+
+    def begin(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Seed k's observations and resetting flags, resetting its vector env if not begun."""
+        progress = self.learners[k].progress
+        if progress.observations is None or progress.resetting is None:
+            begin_vector(self.learners[k])
+            if self.cartpoles is not None:
+                self._started(k)
+        return progress.observations, progress.resetting
+
+    def step(self, rows: list[int], actions: list[np.ndarray]) -> list[Any]:
+        """One vector step of each seed in ``rows`` (with its env actions)."""
+        if self.cartpoles is None:
+            return [step_vector_env(self.learners[k].env, self.learners[k].autoreset_mode,
+                                    self.learners[k].progress.resetting, taken)
+                    for k, taken in zip(rows, actions, strict=True)]  # fmt: skip
+        n = self.num_envs
+        indices = np.concatenate([np.arange(k * n, (k + 1) * n) for k in rows])
+        observations, rewards, terminated, truncated = self.cartpoles.step(
+            np.concatenate(actions), indices
+        )
+        ended = terminated | truncated
+        for j in np.flatnonzero(ended).tolist():
+            index = int(indices[j])
+            observations[j], _ = self.subenvs[index].reset()  # as SyncVectorEnv.step resets
+            self.cartpoles.started(index)
+        return [
+            _Stepped(rewards[i * n:(i + 1) * n], ended[i * n:(i + 1) * n],
+                     terminated[i * n:(i + 1) * n], observations[i * n:(i + 1) * n].copy())
+            for i in range(len(rows))
+        ]  # fmt: skip
+
+    def write_back(self) -> None:
+        """Leave every sub-env as its own ``step`` calls would have left it."""
+        if self.cartpoles is not None:
+            self.cartpoles.write_back()
+
