@@ -16,6 +16,9 @@ batch-mates. A seed's learner is an ordinary Reinforce at every moment (it can b
 loaded and trained on alone), and :meth:`BatchedReinforce.from_learners` batches loaded
 learners again.
 
+Seeds on vector envs (``num_envs=n``, or learners on vector envs) are stepped by
+:mod:`rlcore.policy_search.batched_vector`, each as ``Reinforce(vector_env, seed=s)`` steps.
+
 Budgets are per seed, as ``Reinforce.learn`` counts them: each seed runs whole episodes
 until the first episode end at or after ``total_steps`` more of its steps, so seeds finish
 at different lockstep steps. ``callback(learner)`` is called for each seed with that seed's
@@ -156,6 +159,25 @@ class BatchedReinforce:
                 hidden = np.tanh(hidden)
         return softmax(hidden[:, :, 0])
 
+    def vector_probabilities(self, rows: list[int], observations: np.ndarray) -> np.ndarray:
+        """P(. | s; theta_k) of seeds ``rows``' sub-envs: (G, n, O) -> (G, n, A).
+
+        Slice g is what ``Reinforce.act_batch`` computes for seed ``rows[g]``'s n rows
+        (``X @ W^T + b``, tanh between layers; a slice of the stacked product is that
+        product's floats).
+        """
+        every = len(rows) == len(self.learners)
+        hidden = np.asarray(observations, dtype=np.float64)
+        hidden = hidden.reshape(len(rows), observations.shape[1], -1)
+        last = len(self._weights) - 1
+        for index, (weight, bias) in enumerate(zip(self._weights, self.layers[1::2], strict=True)):
+            if not every:
+                weight, bias = weight[rows], bias[rows]
+            hidden = np.matmul(hidden, weight.transpose(0, 2, 1)) + bias[:, None, :]
+            if index < last:
+                hidden = np.tanh(hidden)
+        return softmax(hidden)
+
     def _sample(
         self, observations: np.ndarray, rows: np.ndarray, generators: list[np.random.Generator]
     ) -> np.ndarray:
@@ -184,7 +206,8 @@ class BatchedReinforce:
         """
         check_integer(total_steps, "total_steps", minimum=0)
         if self.vector:
-            learn_vector_seeds(self.learners, total_steps, callback, progress)
+            learn_vector_seeds(self.learners, total_steps, callback, progress,
+                               self.vector_probabilities)  # fmt: skip
             return self
         learners, poles = self.learners, self.cartpoles
         count = len(learners)

@@ -3,8 +3,10 @@
 :class:`~rlcore.policy_search.BatchedReinforce` of learners on vector envs (one vector env
 of n sub-envs per seed) runs :func:`learn_vector_seeds`: every seed takes the vector steps
 :func:`~rlcore.policy_search.loop.run_vector_episodes` takes for it alone (its own
-``act_batch`` and ``update_batch``, its own stopping rule and callback points), in lockstep
-with the others. What is shared is the env stepping: the K x n cart-poles of SAME_STEP
+``update_batch``, its own stopping rule and callback points), in lockstep with the others.
+What is shared: the K seeds' action distributions of a step, one stacked product given by
+the batch (:func:`batch_actions` draws from them what each ``act_batch`` draws), and the env
+stepping: the K x n cart-poles of SAME_STEP
 SyncVectorEnvs of ``gym.make("CartPole-v1")`` (what :func:`rlcore.envs.make_registered_vector`
 makes) are stepped as one compiled computation (:func:`rlcore.envs.cartpoles.vector_cartpoles`),
 each ended sub-env reset with its own ``reset()`` as ``SyncVectorEnv.step`` resets it; other
@@ -27,7 +29,7 @@ from rlcore.envs.cartpoles import CartPoles, vector_cartpoles
 from rlcore.envs.vector import step_vector_env
 from rlcore.policy_search.loop import begin_vector
 
-__all__ = ["learn_vector_seeds"]
+__all__ = ["batch_actions", "learn_vector_seeds"]
 
 
 def learn_vector_seeds(
@@ -35,8 +37,15 @@ def learn_vector_seeds(
     total_steps: int,
     callback: Callable[[Any], bool | None] | None,
     show_progress: bool,
+    probabilities: Callable[[list[int], np.ndarray], np.ndarray] | None = None,
 ) -> None:
-    """Each learner's ``run_vector_episodes(learner, Budget(total_steps), callback)``, together."""
+    """Each learner's ``run_vector_episodes(learner, Budget(total_steps), callback)``, together.
+
+    ``probabilities(rows, observations)`` gives the seeds ``rows``' action distributions
+    (G, n, A) of their observations (G, n, O), each slice the floats of that seed's
+    ``act_batch``: with it, a vector step's actions of seeds on n > 1 sub-envs none of which
+    is resetting are drawn as :func:`batch_actions` draws them, not seed by seed.
+    """
     count = len(learners)
     goals = [lr.progress.steps - lr.progress.overshoot + total_steps for lr in learners]
     points = CallbackPoints(callback) if callback is not None else None
@@ -53,8 +62,15 @@ def learn_vector_seeds(
                 if not rows:
                     break
                 begun = [stepper.begin(k) for k in rows]
-                actions = [learners[k].act_batch(observations, ~resetting)
-                           for k, (observations, resetting) in zip(rows, begun, strict=True)]
+                if probabilities is not None and stepper.num_envs > 1 and not any(
+                    resetting.any() for _, resetting in begun
+                ):
+                    actions = batch_actions([learners[k] for k in rows], probabilities(
+                        rows, np.stack([observations for observations, _ in begun])
+                    ))
+                else:
+                    actions = [learners[k].act_batch(observations, ~resetting)
+                               for k, (observations, resetting) in zip(rows, begun, strict=True)]
                 steps = stepper.step(rows, [learners[k].env_actions(a) for k, a in
                                             zip(rows, actions, strict=True)])  # fmt: skip
                 for k, (observations, _), taken, step in zip(rows, begun, actions, steps,
@@ -81,6 +97,20 @@ def learn_vector_seeds(
     for learner, goal in zip(learners, goals, strict=True):
         learner.progress.overshoot = max(0, learner.progress.steps - goal)
         learner.progress.episode_overshoot = 0
+
+
+def batch_actions(learners: list[Any], probabilities: np.ndarray) -> list[np.ndarray]:
+    """Each learner's ``act_batch`` of all its n rows, from their distributions (G, n, A).
+
+    Seed by seed, n uniforms of its ``action_rng`` scaled by each row's total invert the
+    row's cumulative distribution (the count of its entries at or below the draw is
+    ``searchsorted(..., side="right")``), as ``Reinforce.act_batch`` draws them.
+    """
+    cumulative = np.cumsum(probabilities, axis=2)
+    uniforms = np.stack([learner.action_rng.random(probabilities.shape[1]) for learner in learners])
+    draws = uniforms * cumulative[:, :, -1]
+    chosen = (cumulative <= draws[:, :, None]).sum(axis=2)
+    return list(np.minimum(chosen, probabilities.shape[2] - 1).astype(np.int64))
 
 
 class _Stepped:
