@@ -5,7 +5,8 @@ rlcore's defaults: one seed alone (``DQN(...).learn(steps)``, the seed-by-seed u
 the 16 seeds as one :class:`rlcore.deep.BatchedDQN` (each bit-identical to its seed alone),
 then the seed alone again (the faster of its two runs is the unit);
 the same for REINFORCE (MLP softmax, 100,000 steps) and
-:class:`rlcore.policy_search.BatchedReinforce`. The table gives each row's wall time, the
+:class:`rlcore.policy_search.BatchedReinforce`, and (``--only reinforce-vector``) for
+REINFORCE seeds each on its own vector env of 4 CartPoles. The table gives each row's wall time, the
 batch's time as a multiple of one seed's (target: at most 4x, that is at least 4x the
 seeds per second), and the final 20-episode greedy evaluations (target: at least 14 of 16
 at 475 or more). Seed 0 of each batch is checked bit for bit against the seed alone;
@@ -39,10 +40,12 @@ from bench_dqn import evaluate as dqn_evaluate
 from common import print_table
 
 from rlcore.deep import DQN, BatchedDQN
+from rlcore.envs import make_registered_vector
 from rlcore.policy_search import BatchedReinforce, Reinforce
 
 ENV_ID = "CartPole-v1"
 SOLVED = 475.0
+VECTOR_ENVS = 4  # the reinforce-vector rows: each seed on its own vector env of 4 CartPoles
 
 
 def evaluate(predict: Any) -> float:
@@ -166,14 +169,15 @@ def main() -> None:
     parser.add_argument("--dqn-steps", type=int, default=None, help="DQN steps (50,000)")
     parser.add_argument("--reinforce-steps", type=int, default=None,
                         help="REINFORCE steps (100,000)")  # fmt: skip
-    parser.add_argument("--only", choices=["dqn", "reinforce", "runner"], action="append")
+    parser.add_argument("--only", choices=["dqn", "reinforce", "reinforce-vector", "runner"],
+                        action="append")  # fmt: skip
     parser.add_argument("--check", action="store_true", help="check every seed alone too")
     args = parser.parse_args()
     torch.set_num_threads(1)
     seeds = list(range(args.seeds or (4 if args.quick else 16)))
     dqn_steps = args.dqn_steps or (3_000 if args.quick else 50_000)
     reinforce_steps = args.reinforce_steps or (5_000 if args.quick else 100_000)
-    chosen = args.only or ["dqn", "reinforce", "runner"]
+    chosen = args.only or ["dqn", "reinforce", "reinforce-vector", "runner"]
     rows: list[list[Any]] = []
     if "dqn" in chosen:
         rows += compare(
@@ -187,6 +191,13 @@ def main() -> None:
             "REINFORCE",
             lambda seed: Reinforce(gym.make(ENV_ID), seed=seed),
             lambda seeds: BatchedReinforce(ENV_ID, seeds),
+            seeds, reinforce_steps, args.check,
+        )  # fmt: skip
+    if "reinforce-vector" in chosen:
+        rows += compare(
+            f"REINFORCE, {VECTOR_ENVS} envs",
+            lambda seed: Reinforce(make_registered_vector(ENV_ID, VECTOR_ENVS), seed=seed),
+            lambda seeds: BatchedReinforce(ENV_ID, seeds, num_envs=VECTOR_ENVS),
             seeds, reinforce_steps, args.check,
         )  # fmt: skip
     if "runner" in chosen:
