@@ -61,6 +61,7 @@ from rlcore.deep.losses import mean_loss_and_gradient, td_targets
 from rlcore.deep.networks import SharedQNetwork
 from rlcore.deep.replay import DEFAULT_MEMORY_LIMIT, FIELDS
 from rlcore.deep.stacked import StackedMLP
+from rlcore.envs.registration import seed_env_factory
 from rlcore.validation import check_integer
 
 __all__ = ["BatchedDQN", "batch_refusal", "vector_env"]
@@ -140,20 +141,7 @@ class BatchedDQN:
         memory_limit: int = DEFAULT_MEMORY_LIMIT,
         **settings: Any,
     ) -> None:
-        factory: Any = make_env
-        if isinstance(make_env, str):
-            if num_envs is None:
-                factory = lambda: gym.make(make_env)  # noqa: E731
-            else:
-                count = check_integer(num_envs, "num_envs", minimum=1)
-                factory = lambda: vector_env(make_env, count)  # noqa: E731
-        elif num_envs is not None:
-            raise ValueError(
-                f"num_envs={num_envs!r} goes with an env id; a make_env function returns "
-                "the vector env itself"
-            )
-        if not callable(factory):
-            raise ValueError(f"make_env must be an env id or a function; got {make_env!r}")
+        factory = seed_env_factory(make_env, num_envs)
         learners = [
             DQN(factory(), seed=seed, config=config, memory_limit=memory_limit, **settings)
             for seed in seeds

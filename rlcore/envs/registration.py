@@ -21,10 +21,12 @@ from __future__ import annotations
 import difflib
 import inspect
 import re
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
+
+from rlcore.validation import check_integer
 
 if TYPE_CHECKING:
     from rlcore.saving import SavedFile
@@ -37,6 +39,7 @@ __all__ = [
     "make_registered_vector",
     "register_envs",
     "registered_spec",
+    "seed_env_factory",
 ]
 
 #: (id, entry point, default kwargs): one row per environment.
@@ -184,6 +187,28 @@ def make_registered(env_id: str, kwargs: Mapping[str, Any] | None = None) -> gym
             f"{env_id} could not be made with {given}: {type(error).__name__}"
             f"{': ' + detail if detail else ''}"
         ) from None
+
+
+def seed_env_factory(make_env: Any, num_envs: int | None = None) -> Callable[[], Any]:
+    """What makes each seed's env in a batch of seeds (``BatchedDQN``, ``BatchedReinforce``).
+
+    An env id gives ``gymnasium.make(id)``, or with ``num_envs=n`` the vector env
+    :func:`make_registered_vector` ``(id, n)``; a function is called as it is (``num_envs``
+    is refused with it: it makes its own envs).
+    """
+    if isinstance(make_env, str):
+        if num_envs is None:
+            return lambda: gym.make(make_env)
+        count = check_integer(num_envs, "num_envs", minimum=1)
+        return lambda: make_registered_vector(make_env, count)
+    if num_envs is not None:
+        raise ValueError(
+            f"num_envs={num_envs!r} goes with an env id; a make_env function returns "
+            "the vector env itself"
+        )
+    if not callable(make_env):
+        raise ValueError(f"make_env must be an env id or a function; got {make_env!r}")
+    return make_env
 
 
 def make_registered_vector(

@@ -37,7 +37,7 @@ from tqdm import tqdm
 
 from rlcore.budget import CallbackPoints
 from rlcore.envs.cartpoles import CartPoles, cartpoles_refusal
-from rlcore.envs.registration import make_registered_vector
+from rlcore.envs.registration import seed_env_factory
 from rlcore.policy_search.batched_vector import learn_vector_seeds
 from rlcore.policy_search.config import ReinforceConfig
 from rlcore.policy_search.policies import softmax
@@ -86,17 +86,7 @@ class BatchedReinforce:
         config: ReinforceConfig | None = None,
         **settings: Any,
     ) -> None:
-        factory: Any = make_env
-        if isinstance(make_env, str):
-            if num_envs is None:
-                factory = lambda: gym.make(make_env)  # noqa: E731
-            else:
-                count = check_integer(num_envs, "num_envs", minimum=1)
-                factory = lambda: make_registered_vector(make_env, count)  # noqa: E731
-        elif num_envs is not None:
-            raise ValueError("num_envs goes with an env id; make_env makes its own envs")
-        if not callable(factory):
-            raise ValueError(f"make_env must be an env id or a function; got {make_env!r}")
+        factory = seed_env_factory(make_env, num_envs)
         self._adopt([Reinforce(factory(), seed=s, config=config, **settings) for s in seeds])
 
     @classmethod
