@@ -62,24 +62,15 @@ def learn_vector_seeds(
                 if not rows:
                     break
                 begun = [stepper.begin(k) for k in rows]
-                if probabilities is not None and stepper.num_envs > 1 and not any(
-                    resetting.any() for _, resetting in begun
-                ):
-                    actions = batch_actions([learners[k] for k in rows], probabilities(
-                        rows, np.stack([observations for observations, _ in begun])
-                    ))
-                else:
-                    actions = [learners[k].act_batch(observations, ~resetting)
-                               for k, (observations, resetting) in zip(rows, begun, strict=True)]
+                actions = _actions(learners, rows, begun, stepper.num_envs, probabilities)
                 steps = stepper.step(rows, [learners[k].env_actions(a) for k, a in
                                             zip(rows, actions, strict=True)])  # fmt: skip
                 for k, (observations, _), taken, step in zip(rows, begun, actions, steps,
                                                               strict=True):  # fmt: skip
-                    learner = learners[k]
-                    progress = learner.progress
+                    progress = learners[k].progress
                     old_steps, old_episodes = progress.steps, progress.episodes
-                    learner.update_batch(observations, taken, step.rewards, step.ended,
-                                         step.terminated, step.stepped)  # fmt: skip
+                    learners[k].update_batch(observations, taken, step.rewards, step.ended,
+                                             step.terminated, step.stepped)  # fmt: skip
                     progress.observations, progress.resetting = step.observations, step.resetting
                     bar.update(progress.steps - old_steps)
                     at_end[k] = progress.episodes > old_episodes
@@ -91,12 +82,27 @@ def learn_vector_seeds(
                         every is not None and progress.episodes // every > old_episodes // every
                     )):
                         due[k] = False
-                        active[k] = callback(learner) is not False  # type: ignore[misc]
+                        active[k] = callback(learners[k]) is not False  # type: ignore[misc]
         finally:
             stepper.write_back()
     for learner, goal in zip(learners, goals, strict=True):
         learner.progress.overshoot = max(0, learner.progress.steps - goal)
         learner.progress.episode_overshoot = 0
+
+
+def _actions(
+    learners: list[Any],
+    rows: list[int],
+    begun: list[tuple[np.ndarray, np.ndarray]],
+    num_envs: int,
+    probabilities: Callable[[list[int], np.ndarray], np.ndarray] | None,
+) -> list[np.ndarray]:
+    """The actions of seeds ``rows`` at this vector step, each as its ``act_batch`` gives them."""
+    if probabilities is not None and num_envs > 1 and not any(r.any() for _, r in begun):
+        stacked = np.stack([observations for observations, _ in begun])
+        return batch_actions([learners[k] for k in rows], probabilities(rows, stacked))
+    return [learners[k].act_batch(observations, ~resetting)
+            for k, (observations, resetting) in zip(rows, begun, strict=True)]  # fmt: skip
 
 
 def batch_actions(learners: list[Any], probabilities: np.ndarray) -> list[np.ndarray]:
