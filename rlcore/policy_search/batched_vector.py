@@ -24,10 +24,10 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from rlcore.budget import CallbackPoints
+from rlcore.budget import Budget
 from rlcore.envs.cartpoles import CartPoles, vector_cartpoles
 from rlcore.envs.vector import step_vector_env
-from rlcore.policy_search.loop import begin_vector
+from rlcore.policy_search.loop import VectorRun, begin_vector
 
 __all__ = ["batch_actions", "learn_vector_seeds"]
 
@@ -41,26 +41,19 @@ def learn_vector_seeds(
 ) -> None:
     """Each learner's ``run_vector_episodes(learner, Budget(total_steps), callback)``, together.
 
+    Each seed's goals, stopping rule and callback points are its own
+    :class:`~rlcore.policy_search.loop.VectorRun`, as in its run alone.
+
     ``probabilities(rows, observations)`` gives the seeds ``rows``' action distributions
     (G, n, A) of their observations (G, n, O), each slice the floats of that seed's
     ``act_batch``: with it, a vector step's actions of seeds on n > 1 sub-envs none of which
     is resetting are drawn as :func:`batch_actions` draws them, not seed by seed.
     """
-    count = len(learners)
-    goals = [lr.progress.steps - lr.progress.overshoot + total_steps for lr in learners]
-    points = CallbackPoints(callback) if callback is not None else None
-    active = [not (callback is not None and callback(lr) is False) for lr in learners]
-    at_end, due = [True] * count, [False] * count  # a call starts at an episode end
+    runs = [VectorRun(learner, Budget.of(total_steps, None), callback) for learner in learners]
     stepper = _Stepper(learners)
-    with tqdm(total=total_steps * count, unit="step", disable=not show_progress) as bar:
+    with tqdm(total=total_steps * len(learners), unit="step", disable=not show_progress) as bar:
         try:
-            while True:
-                for k, learner in enumerate(learners):
-                    if active[k] and learner.progress.steps >= goals[k] and at_end[k]:
-                        active[k] = False
-                rows = [k for k in range(count) if active[k]]
-                if not rows:
-                    break
+            while rows := [k for k, run in enumerate(runs) if run.going_on()]:
                 begun = [stepper.begin(k) for k in rows]
                 actions = _actions(learners, rows, begun, stepper.num_envs, probabilities)
                 steps = stepper.step(rows, [learners[k].env_actions(a) for k, a in
@@ -73,21 +66,11 @@ def learn_vector_seeds(
                                              step.terminated, step.stepped)  # fmt: skip
                     progress.observations, progress.resetting = step.observations, step.resetting
                     bar.update(progress.steps - old_steps)
-                    at_end[k] = progress.episodes > old_episodes
-                    if points is None:
-                        continue
-                    due[k] = due[k] or points.crossed(old_steps, progress.steps)
-                    every = points.every_episodes
-                    if at_end[k] and (due[k] or (
-                        every is not None and progress.episodes // every > old_episodes // every
-                    )):
-                        due[k] = False
-                        active[k] = callback(learners[k]) is not False  # type: ignore[misc]
+                    runs[k].stepped(old_steps, old_episodes)
         finally:
             stepper.write_back()
-    for learner, goal in zip(learners, goals, strict=True):
-        learner.progress.overshoot = max(0, learner.progress.steps - goal)
-        learner.progress.episode_overshoot = 0
+    for run in runs:
+        run.finish()
 
 
 def _actions(

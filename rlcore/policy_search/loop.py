@@ -64,6 +64,7 @@ __all__ = [
     "LoopProgress",
     "PolicySearchLearner",
     "VectorEpisodeLearner",
+    "VectorRun",
     "autoreset_mode",
     "begin_vector",
     "discounted_returns",
@@ -213,6 +214,62 @@ def begin_vector(learner: VectorEpisodeLearner) -> np.ndarray:
     return progress.observations
 
 
+class VectorRun:
+    """One learn call of a learner on a vector env: its goals, stopping rule and callback.
+
+    :func:`run_vector_episodes` and :func:`rlcore.policy_search.batched_vector.
+    learn_vector_seeds` (K learners in lockstep) both step through it: ``going_on()`` before
+    a vector step, ``stepped(old_steps, old_episodes)`` after it, ``finish()`` at the end.
+    Creating it calls ``callback(learner)`` once, before the first step.
+    """
+
+    def __init__(
+        self, learner: VectorEpisodeLearner, budget: Budget, callback: Callback | None
+    ) -> None:
+        progress = learner.progress
+        self.learner, self.callback = learner, callback
+        self.step_goal = None
+        if budget.total_steps is not None:
+            self.step_goal = progress.steps - progress.overshoot + budget.total_steps
+        self.episode_goal = None
+        if budget.episodes is not None:
+            self.episode_goal = progress.episodes - progress.episode_overshoot + budget.episodes
+        self.points = CallbackPoints(callback) if callback is not None else None
+        self.stopped = callback is not None and callback(learner) is False
+        self.at_end, self.due = True, False  # a call starts where the last stopped: an end
+
+    def going_on(self) -> bool:
+        """Whether the call takes another vector step."""
+        progress, step_goal = self.learner.progress, self.step_goal
+        return not self.stopped and not (
+            step_goal is not None and progress.steps >= step_goal and self.at_end
+        ) and (self.episode_goal is None or progress.episodes < self.episode_goal)
+
+    def stepped(self, old_steps: int, old_episodes: int) -> None:
+        """After a vector step from ``old_steps`` and ``old_episodes``: the callback if due."""
+        progress = self.learner.progress
+        self.at_end = progress.episodes > old_episodes
+        points = self.points
+        if points is None:
+            return
+        self.due = self.due or points.crossed(old_steps, progress.steps)
+        every = points.every_episodes
+        if self.at_end and (self.due or (
+            every is not None and progress.episodes // every > old_episodes // every
+        )):
+            self.due = False
+            self.stopped = self.callback(self.learner) is False  # type: ignore[misc]
+
+    def finish(self) -> None:
+        """Book how far the call ran past its budgets (the next call counts them)."""
+        progress = self.learner.progress
+        step_goal, episode_goal = self.step_goal, self.episode_goal
+        progress.overshoot = 0 if step_goal is None else max(0, progress.steps - step_goal)
+        progress.episode_overshoot = (
+            0 if episode_goal is None else max(0, progress.episodes - episode_goal)
+        )
+
+
 def run_vector_episodes(
     learner: VectorEpisodeLearner,
     budget: Budget,
@@ -225,23 +282,13 @@ def run_vector_episodes(
     episode ends, or once ``episodes`` more have ended (several may end in one vector step:
     the ones past the budget count toward the next call's). ``callback(learner)`` runs
     before the first step and once at the end of each vector step in which an episode ended
-    after one of its points was reached.
+    after one of its points was reached (:class:`VectorRun`).
     """
     progress, mode, env = learner.progress, learner.autoreset_mode, learner.env
     assert mode is not None
-    step_goal = None
-    if budget.total_steps is not None:
-        step_goal = progress.steps - progress.overshoot + budget.total_steps
-    episode_goal = None
-    if budget.episodes is not None:
-        episode_goal = progress.episodes - progress.episode_overshoot + budget.episodes
-    points = CallbackPoints(callback) if callback is not None else None
-    stopped = callback is not None and callback(learner) is False
-    at_end, due = True, False  # a call starts where the last one stopped: at an episode end
+    run = VectorRun(learner, budget, callback)
     with tqdm(total=budget.total_steps, unit="step", disable=not show_progress) as bar:
-        while not stopped and not (
-            step_goal is not None and progress.steps >= step_goal and at_end
-        ) and (episode_goal is None or progress.episodes < episode_goal):
+        while run.going_on():
             observations, resetting = progress.observations, progress.resetting
             if observations is None or resetting is None:
                 observations = begin_vector(learner)
@@ -253,19 +300,8 @@ def run_vector_episodes(
                                  step.terminated, step.stepped)
             progress.observations, progress.resetting = step.observations, step.resetting
             bar.update(progress.steps - old_steps)
-            at_end = progress.episodes > old_episodes
-            if points is not None:
-                due = due or points.crossed(old_steps, progress.steps)
-                every = points.every_episodes
-                if at_end and (due or (
-                    every is not None and progress.episodes // every > old_episodes // every
-                )):
-                    due = False
-                    stopped = callback(learner) is False  # type: ignore[misc]
-    progress.overshoot = 0 if step_goal is None else max(0, progress.steps - step_goal)
-    progress.episode_overshoot = (
-        0 if episode_goal is None else max(0, progress.episodes - episode_goal)
-    )
+            run.stepped(old_steps, old_episodes)
+    run.finish()
 
 
 class PolicySearchLearner(RecordsEpisodes):
