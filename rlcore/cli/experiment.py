@@ -194,8 +194,8 @@ def _print_table(result: ExperimentResult) -> None:
     "--batch/--no-batch",
     default=True,
     show_default=True,
-    help="Run the seeds of a tabular learner's cell in batches (the same results per seed, "
-    "faster); --no-batch runs every seed alone.",
+    help="Run the seeds of a tabular, DQN or REINFORCE cell in batches (the same results per "
+    "seed, faster); --no-batch runs every seed alone.",
 )
 @click.option(
     "--list-learners",
